@@ -1,0 +1,136 @@
+"""Fused numba kernels for the hot paths: forward kinematics and the geometric Jacobian.
+
+The chain is evaluated in modified D-H form (standard D-H models are converted
+exactly beforehand, see :mod:`robometry.robot.convert`). Row j of the chain is
+``Rx(α) Tx(a) Ry(β) Rz(θ + q) Tz(d)``: its rotation is ``M_j · Rz(θ + q)`` with the
+constant ``M_j = Rx(α) Ry(β)``, and its translation ``(a, 0, 0) + d · M_j e_z`` does
+not depend on q at all.
+
+Each pose runs the whole chain in registers (a 12-tuple of scalars): measured
+faster here than structure-of-arrays chunks, which LLVM would not vectorise.
+sin/cos come from an inlined branch-free polynomial (:func:`_sincos`), about 5×
+cheaper than libm's calls and vectorisable where a loop allows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Cody–Waite split of π/2: the first part has 33 significant bits so n·PIO2_1 is exact.
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+# Minimax coefficients of sin and cos on [−π/4, π/4] (the classic fdlibm kernel values).
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+
+
+@njit(inline="always", fastmath={"contract"})
+def _sincos(x: float) -> tuple[float, float]:
+    """sin and cos of x, to about 1 ulp for |x| < 1e5 rad, with no branches."""
+    n = np.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
+    z = r * r
+    sp = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    cp = 1.0 - 0.5 * z + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    k = np.int64(n) & 3
+    swap = (k & 1) == 1
+    s = cp if swap else sp
+    c = sp if swap else cp
+    s = -s if (k & 2) != 0 else s
+    c = -c if ((k + 1) & 2) != 0 else c
+    return s, c
+
+
+@njit(inline="always", fastmath={"contract"})
+def _rows_times(r0, r1, r2, m0, m1, m2):  # type: ignore[no-untyped-def]
+    """One row (r0, r1, r2) of R times the 3×3 matrix with rows m0, m1, m2."""
+    return (r0 * m0[0] + r1 * m1[0] + r2 * m2[0],
+            r0 * m0[1] + r1 * m1[1] + r2 * m2[1],
+            r0 * m0[2] + r1 * m1[2] + r2 * m2[2])
+
+
+@njit(inline="always", fastmath={"contract"})
+def _step(T, Mj, pAj, s, c):  # type: ignore[no-untyped-def]
+    """T · row_j for the pose T held as a 12-tuple (R row-major, then p), with
+    row_j = [M_j · Rz(θ), pA_j] and (s, c) = (sin θ, cos θ)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = T
+    px += r00 * pAj[0] + r01 * pAj[1] + r02 * pAj[2]
+    py += r10 * pAj[0] + r11 * pAj[1] + r12 * pAj[2]
+    pz += r20 * pAj[0] + r21 * pAj[1] + r22 * pAj[2]
+    u0, u1, r02 = _rows_times(r00, r01, r02, Mj[0], Mj[1], Mj[2])
+    r00, r01 = c * u0 + s * u1, c * u1 - s * u0
+    u0, u1, r12 = _rows_times(r10, r11, r12, Mj[0], Mj[1], Mj[2])
+    r10, r11 = c * u0 + s * u1, c * u1 - s * u0
+    u0, u1, r22 = _rows_times(r20, r21, r22, Mj[0], Mj[1], Mj[2])
+    r20, r21 = c * u0 + s * u1, c * u1 - s * u0
+    return (r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)
+
+
+@njit(inline="always")
+def _start(base):  # type: ignore[no-untyped-def]
+    return (base[0, 0], base[0, 1], base[0, 2], base[1, 0], base[1, 1], base[1, 2],
+            base[2, 0], base[2, 1], base[2, 2], base[0, 3], base[1, 3], base[2, 3])
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def fk_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def]
+    """Poses out (N, 4, 4) = base · Π rows(q) · tool for joints q (N, n) [rad, m]."""
+    N, n = q.shape
+    for k in range(N):
+        T = _start(base)
+        for j in range(n):
+            s, c = _sincos(q[k, j] + off[j])
+            T = _step(T, M[j], pA[j], s, c)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = T
+        o = out[k]
+        for col in range(4):
+            o[0, col] = r00 * tool[0, col] + r01 * tool[1, col] + r02 * tool[2, col]
+            o[1, col] = r10 * tool[0, col] + r11 * tool[1, col] + r12 * tool[2, col]
+            o[2, col] = r20 * tool[0, col] + r21 * tool[1, col] + r22 * tool[2, col]
+            o[3, col] = 0.0
+        o[0, 3] += px
+        o[1, 3] += py
+        o[2, 3] += pz
+        o[3, 3] = 1.0
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def jacobian_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def]
+    """Geometric Jacobians out (N, 6, n) at the tool point, base frame: rows vx, vy, vz,
+    ωx, ωy, ωz; column j = [z_j × (p − o_j); z_j] with z_j, o_j the axis and origin
+    of MDH frame j (the axis of joint j)."""
+    N, n = q.shape
+    zo = np.empty((n, 6))
+    for k in range(N):
+        T = _start(base)
+        for j in range(n):
+            s, c = _sincos(q[k, j] + off[j])
+            T = _step(T, M[j], pA[j], s, c)
+            zo[j, 0], zo[j, 1], zo[j, 2] = T[2], T[5], T[8]
+            zo[j, 3], zo[j, 4], zo[j, 5] = T[9], T[10], T[11]
+        ex = T[0] * tool[0, 3] + T[1] * tool[1, 3] + T[2] * tool[2, 3] + T[9]
+        ey = T[3] * tool[0, 3] + T[4] * tool[1, 3] + T[5] * tool[2, 3] + T[10]
+        ez = T[6] * tool[0, 3] + T[7] * tool[1, 3] + T[8] * tool[2, 3] + T[11]
+        J = out[k]
+        for j in range(n):
+            zx, zy, zz = zo[j, 0], zo[j, 1], zo[j, 2]
+            dx, dy, dz = ex - zo[j, 3], ey - zo[j, 4], ez - zo[j, 5]
+            J[0, j] = zy * dz - zz * dy
+            J[1, j] = zz * dx - zx * dz
+            J[2, j] = zx * dy - zy * dx
+            J[3, j] = zx
+            J[4, j] = zy
+            J[5, j] = zz

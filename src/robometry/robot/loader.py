@@ -1,0 +1,339 @@
+"""Robot files: TOML with explicit units (mm, deg), validated field by field.
+
+Schema (``format = "robometry-robot/1"``)::
+
+    name = "abb-irb1410"
+    convention = "mdh"            # or "dh"
+    rated_load_kg = 5.0
+    estimates = ["stiffness"]     # optional: groups whose values are estimates
+    [units]                       # required, every file states its units
+    length = "mm"                 # mm or m
+    angle = "deg"                 # deg or rad
+    stiffness = "N*m/rad"
+    mass = "kg"
+    [sources]                     # one source per group present in the file
+    kinematics = "..."; limits = "..."; stiffness = "..."; masses = "..."; rated_load = "..."
+    [base]                        # optional; world pose of the base frame
+    xyz = [0, 0, 0]; abc = [0, 0, 0]
+    [tool]                        # optional; measuring point in the flange frame
+    xyz = [0, 0, 0]; abc = [0, 0, 0]
+    [links]
+    cog_frame = "link"            # or "base-at-zero": CoGs given in the base frame at q = 0
+    [[joints]]                    # one table per joint, base to flange
+    theta = 0.0; d = 475.0; a = 0.0; alpha = 0.0; beta = 0.0   # beta optional (Hayati)
+    min = -170.0; max = 170.0
+    stiffness = 3.23e5; stiffness_std = 2.66e4                  # optional
+    mass = 24.57; cog = [176.2, 0.43, 743.2]                    # optional
+
+Every problem found is reported, each on its own line naming the file and field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+from robometry.errors import ModelError
+from robometry.files import atomic_write_text
+from robometry.robot.model import RobotModel
+from robometry.spatial import DEG, MM, inv_pose
+
+FORMAT = "robometry-robot/1"
+_LENGTH = {"mm": MM, "m": 1.0}
+_ANGLE = {"deg": DEG, "rad": 1.0}
+_TOP_KEYS = {"format", "name", "description", "convention", "rated_load_kg", "estimates",
+             "units", "sources", "base", "tool", "links", "joints"}
+_JOINT_KEYS = {"theta", "d", "a", "alpha", "beta", "min", "max", "stiffness",
+               "stiffness_std", "mass", "cog"}
+_GROUPS = ("kinematics", "limits", "stiffness", "masses", "rated_load")
+
+
+def builtin_robots() -> list[str]:
+    """Names of the robots shipped with robometry."""
+    data = resources.files("robometry.robot") / "data"
+    return sorted(p.name[:-5] for p in data.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_path(name: str) -> Path:
+    """Path of a built-in robot file."""
+    return Path(str(resources.files("robometry.robot") / "data" / f"{name}.toml"))
+
+
+def load_robot(name_or_path: str | Path) -> RobotModel:
+    """Load a built-in robot by name (see :func:`builtin_robots`) or a robot TOML file."""
+    text = str(name_or_path)
+    if text in builtin_robots():
+        return _load_file(builtin_path(text))
+    path = Path(text)
+    if path.is_file():
+        return _load_file(path)
+    raise ModelError(
+        f"robot '{text}' is neither a built-in robot ({', '.join(builtin_robots())}) "
+        "nor an existing robot file"
+    )
+
+
+class _Problems:
+    """Collects every problem in one file so the user can fix them all in one go."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.items: list[str] = []
+
+    def add(self, where: str, what: str) -> None:
+        self.items.append(f"{self.path}: {where}: {what}")
+
+    def raise_if_any(self) -> None:
+        if self.items:
+            raise ModelError("\n".join(self.items))
+
+
+def _number(doc: dict[str, Any], key: str, where: str, probs: _Problems,
+            default: float | None = None) -> float:
+    if key not in doc:
+        if default is not None:
+            return default
+        probs.add(f"{where}.{key}", "missing; add it")
+        return math.nan
+    value = doc[key]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        probs.add(f"{where}.{key}", f"must be a number, got {value!r}")
+        return math.nan
+    if not math.isfinite(value):
+        probs.add(f"{where}.{key}", f"must be a finite number, got {value!r}")
+        return math.nan
+    return float(value)
+
+
+def _vector(doc: dict[str, Any], key: str, where: str, probs: _Problems,
+            length: int = 3) -> list[float]:
+    value = doc.get(key, [0.0] * length)
+    if not isinstance(value, list) or len(value) != length:
+        probs.add(f"{where}.{key}", f"must be a list of {length} numbers, got {value!r}")
+        return [math.nan] * length
+    out = []
+    for i, v in enumerate(value):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            probs.add(f"{where}.{key}[{i}]", f"must be a finite number, got {v!r}")
+            out.append(math.nan)
+        else:
+            out.append(float(v))
+    return out
+
+
+def _unit(units: dict[str, Any], key: str, table: dict[str, float], probs: _Problems) -> float:
+    if key not in units:
+        probs.add(f"units.{key}", f"not stated; add {key} = \"{next(iter(table))}\" to [units]")
+        return 1.0
+    if units[key] not in table:
+        probs.add(f"units.{key}", f"unknown unit {units[key]!r}; use one of {', '.join(table)}")
+        return 1.0
+    return table[units[key]]
+
+
+def _load_file(path: Path) -> RobotModel:
+    probs = _Problems(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(f"{path}: not valid TOML ({exc}); fix the syntax there") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot be read ({exc.strerror})") from None
+    return parse_robot(doc, probs)
+
+
+def parse_robot(doc: dict[str, Any], probs: _Problems) -> RobotModel:
+    """Validate a parsed robot document and build the model (SI units inside)."""
+    for key in sorted(set(doc) - _TOP_KEYS):
+        probs.add(key, f"unknown key; known keys are {', '.join(sorted(_TOP_KEYS))}")
+    if doc.get("format", FORMAT) != FORMAT:
+        probs.add("format", f"unsupported format {doc['format']!r}; expected {FORMAT!r}")
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        probs.add("name", "missing; give the robot a name, e.g. name = \"my-robot\"")
+        name = "unnamed"
+    convention = doc.get("convention")
+    if convention not in ("mdh", "dh"):
+        probs.add("convention", f"must be \"mdh\" or \"dh\", got {convention!r}")
+        convention = "mdh"
+
+    units = doc.get("units")
+    if not isinstance(units, dict):
+        probs.add("units", "missing; every robot file must state [units] length, angle, "
+                  "stiffness and mass")
+        units = {}
+    L = _unit(units, "length", _LENGTH, probs)
+    A = _unit(units, "angle", _ANGLE, probs)
+    joints_doc = doc.get("joints")
+    has_stiffness = isinstance(joints_doc, list) and any(
+        isinstance(j, dict) and "stiffness" in j for j in joints_doc)
+    has_mass = isinstance(joints_doc, list) and any(
+        isinstance(j, dict) and "mass" in j for j in joints_doc)
+    if has_stiffness:
+        _unit(units, "stiffness", {"N*m/rad": 1.0}, probs)
+    if has_mass:
+        _unit(units, "mass", {"kg": 1.0}, probs)
+
+    if not isinstance(joints_doc, list) or not joints_doc:
+        probs.add("joints", "missing; add one [[joints]] table per joint")
+        probs.raise_if_any()
+        raise AssertionError  # unreachable: the line above raised
+    rows: dict[str, list[float]] = {k: [] for k in ("theta", "d", "a", "alpha", "beta",
+                                                     "min", "max", "k", "k_std", "mass")}
+    cogs: list[list[float]] = []
+    for i, joint in enumerate(joints_doc, start=1):
+        where = f"joints[{i}]"
+        if not isinstance(joint, dict):
+            probs.add(where, "must be a [[joints]] table")
+            continue
+        for key in sorted(set(joint) - _JOINT_KEYS):
+            probs.add(f"{where}.{key}",
+                      f"unknown key; known joint keys are {', '.join(sorted(_JOINT_KEYS))}")
+        rows["theta"].append(_number(joint, "theta", where, probs) * A)
+        rows["d"].append(_number(joint, "d", where, probs) * L)
+        rows["a"].append(_number(joint, "a", where, probs) * L)
+        rows["alpha"].append(_number(joint, "alpha", where, probs) * A)
+        rows["beta"].append(_number(joint, "beta", where, probs, default=0.0) * A)
+        lo = _number(joint, "min", where, probs) * A
+        hi = _number(joint, "max", where, probs) * A
+        if lo >= hi:
+            probs.add(f"{where}.min", f"lower limit {joint['min']} must be below the upper "
+                      f"limit {joint['max']}; swap them")
+        rows["min"].append(lo)
+        rows["max"].append(hi)
+        k = _number(joint, "stiffness", where, probs, default=math.inf)
+        k_std = _number(joint, "stiffness_std", where, probs, default=math.inf)
+        if "stiffness" in joint and not k > 0:
+            probs.add(f"{where}.stiffness", f"must be positive (N*m/rad), got {joint['stiffness']}")
+        if "stiffness_std" in joint and not k_std >= 0:
+            probs.add(f"{where}.stiffness_std",
+                      f"must be zero or positive, got {joint['stiffness_std']}")
+        rows["k"].append(k if "stiffness" in joint else math.nan)
+        rows["k_std"].append(k_std if "stiffness_std" in joint else math.nan)
+        mass = _number(joint, "mass", where, probs, default=0.0)
+        if mass < 0:
+            probs.add(f"{where}.mass", f"must not be negative, got {mass}")
+        rows["mass"].append(mass)
+        cogs.append([v * L for v in _vector(joint, "cog", where, probs)])
+
+    base = _frame(doc, "base", L, A, probs)
+    tool = _frame(doc, "tool", L, A, probs)
+    rated = 0.0
+    if "rated_load_kg" in doc:
+        rated = _number(doc, "rated_load_kg", "robot", probs)
+    if rated < 0:
+        probs.add("rated_load_kg", f"must not be negative, got {rated}")
+
+    sources = doc.get("sources", {})
+    if not isinstance(sources, dict):
+        probs.add("sources", "must be a table of group = \"source\"")
+        sources = {}
+    needed = ["kinematics", "limits"]
+    needed += ["stiffness"] if has_stiffness else []
+    needed += ["masses"] if has_mass else []
+    needed += ["rated_load"] if "rated_load_kg" in doc else []
+    for group in needed:
+        if not isinstance(sources.get(group), str) or not sources[group].strip():
+            probs.add(f"sources.{group}", "missing; state where these values come from")
+    for group in sorted(set(sources) - set(_GROUPS)):
+        probs.add(f"sources.{group}", f"unknown group; use {', '.join(_GROUPS)}")
+    estimates = doc.get("estimates", [])
+    if not isinstance(estimates, list) or any(e not in _GROUPS for e in estimates):
+        probs.add("estimates", f"must list groups among {', '.join(_GROUPS)}, got {estimates!r}")
+        estimates = []
+
+    links = doc.get("links", {})
+    cog_frame = links.get("cog_frame", "link") if isinstance(links, dict) else None
+    if cog_frame not in ("link", "base-at-zero"):
+        probs.add("links.cog_frame", f"must be \"link\" or \"base-at-zero\", got {cog_frame!r}")
+    probs.raise_if_any()
+
+    model = RobotModel(
+        name=name, convention=convention, theta=rows["theta"], d=rows["d"], a=rows["a"],
+        alpha=rows["alpha"], beta=rows["beta"], q_min=rows["min"], q_max=rows["max"],
+        base=base, tool=tool, stiffness=rows["k"], stiffness_std=rows["k_std"],
+        link_mass=rows["mass"], link_cog=np.array(cogs), rated_load_kg=rated,
+        description=str(doc.get("description", "")), sources=sources,
+        estimates=frozenset(estimates),
+    )
+    if cog_frame == "base-at-zero":
+        model = _cogs_to_link_frames(model)
+    return model
+
+
+def _frame(doc: dict[str, Any], key: str, L: float, A: float, probs: _Problems) -> list[float]:
+    table = doc.get(key, {})
+    if not isinstance(table, dict):
+        probs.add(key, "must be a table with xyz and abc")
+        return [0.0] * 6
+    for extra in sorted(set(table) - {"xyz", "abc"}):
+        probs.add(f"{key}.{extra}", "unknown key; use xyz and abc")
+    xyz = _vector(table, "xyz", key, probs)
+    abc = _vector(table, "abc", key, probs)
+    return [v * L for v in xyz] + [v * A for v in abc]
+
+
+def _cogs_to_link_frames(model: RobotModel) -> RobotModel:
+    """Re-express centres of gravity given in the base frame at q = 0 in link frames."""
+    from robometry.kinematics.fk import link_frames  # the kinematics package imports robot
+
+    frames = link_frames(model, np.zeros(model.n_joints))[1:]
+    assert model.link_cog is not None and model.link_mass is not None
+    local = np.einsum("nij,nj->ni", inv_pose(frames), np.c_[model.link_cog, np.ones(model.n_joints)])
+    # Massless links carry no centre of gravity; keep theirs at the frame origin.
+    return replace(model, link_cog=np.where(model.link_mass[:, None] > 0, local[:, :3], 0.0))
+
+
+def robot_document(model: RobotModel) -> dict[str, Any]:
+    """The TOML document of ``model`` in mm and degrees (inverse of :func:`parse_robot`)."""
+    joints = []
+    assert model.stiffness is not None and model.stiffness_std is not None
+    assert model.link_mass is not None and model.link_cog is not None
+    for i in range(model.n_joints):
+        row: dict[str, Any] = {
+            "theta": float(np.degrees(model.theta[i])), "d": float(model.d[i] / MM),
+            "a": float(model.a[i] / MM), "alpha": float(np.degrees(model.alpha[i])),
+            "beta": float(np.degrees(model.beta[i])),
+            "min": float(np.degrees(model.q_min[i])), "max": float(np.degrees(model.q_max[i])),
+        }
+        if np.isfinite(model.stiffness[i]):
+            row["stiffness"] = float(model.stiffness[i])
+        if np.isfinite(model.stiffness_std[i]):
+            row["stiffness_std"] = float(model.stiffness_std[i])
+        if np.any(model.link_mass > 0):
+            row["mass"] = float(model.link_mass[i])
+            row["cog"] = [float(v / MM) for v in model.link_cog[i]]
+        joints.append(row)
+    groups = ["kinematics", "limits", "rated_load"]
+    groups += ["stiffness"] if any("stiffness" in j for j in joints) else []
+    groups += ["masses"] if any("mass" in j for j in joints) else []
+    unstated = "(not stated when this model was saved)"
+    sources = {g: model.sources.get(g, unstated) for g in groups}
+    doc: dict[str, Any] = {
+        "format": FORMAT, "name": model.name, "description": model.description,
+        "convention": model.convention, "rated_load_kg": float(model.rated_load_kg),
+        "estimates": sorted(model.estimates),
+        "units": {"length": "mm", "angle": "deg", "stiffness": "N*m/rad", "mass": "kg"},
+        "sources": sources,
+        "base": _frame_doc(model.base), "tool": _frame_doc(model.tool),
+        "links": {"cog_frame": "link"}, "joints": joints,
+    }
+    return doc
+
+
+def _frame_doc(xyzabc: np.ndarray) -> dict[str, list[float]]:
+    return {"xyz": [float(v / MM) for v in xyzabc[:3]],
+            "abc": [float(np.degrees(v)) for v in xyzabc[3:]]}
+
+
+def save_robot(model: RobotModel, path: str | Path) -> None:
+    """Write ``model`` as a robot TOML file (mm, deg), atomically."""
+    text = "# robometry robot file; units in [units]\n" + tomli_w.dumps(robot_document(model))
+    atomic_write_text(path, text)

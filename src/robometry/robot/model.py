@@ -1,0 +1,232 @@
+"""RobotModel: an immutable description of a serial robot with revolute joints.
+
+The model is data only (like pinocchio's Model); evaluations live in
+:mod:`robometry.kinematics`. Lengths are metres, angles radians, stiffness N·m/rad,
+masses kg. The kinematic chain is one parameter vector (pybotics' view), so that
+calibration is a plain least-squares problem over named entries.
+
+Conventions (see DESIGN.md):
+
+* modified D-H (Craig), as in the paper's Table 2, link transform of row i
+  ``Rx(alpha_i) · Tx(a_i) · Ry(beta_i) · Rz(theta_i + q_i) · Tz(d_i)`` where
+  ``a_i``/``alpha_i`` are the a_{i-1}/α_{i-1} of row i;
+* standard D-H, ``Rz(theta_i + q_i) · Tz(d_i) · Tx(a_i) · Rx(alpha_i) · Ry(beta_i)``.
+
+``beta`` is Hayati's extra rotation for near-parallel consecutive axes; it is zero
+for a plain D-H table. Base and tool frames are (x, y, z, a, b, c) with ISO 9283
+fixed-axis angles, R = Rz(c) Ry(b) Rx(a).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from robometry.errors import ModelError
+from robometry.spatial import FloatArray, pose_from_xyzabc
+
+Convention = Literal["mdh", "dh"]
+
+JOINT_PARAMETERS = ("theta", "d", "a", "alpha", "beta")
+"""Kinematic parameters of each joint, in the order of the parameter vector."""
+FRAME_PARAMETERS = ("x", "y", "z", "rx", "ry", "rz")
+"""Base and tool frame parameters: translation [m] then fixed-axis angles [rad]."""
+ANGULAR_PARAMETERS = frozenset({"theta", "alpha", "beta", "rx", "ry", "rz"})
+
+
+def kinematic_parameter_names(n_joints: int) -> tuple[str, ...]:
+    """Names of the kinematic parameter vector: theta1, d1, a1, alpha1, beta1, …, base.x …
+    base.rz, tool.x … tool.rz (DESIGN.md naming)."""
+    names = [f"{p}{i}" for i in range(1, n_joints + 1) for p in JOINT_PARAMETERS]
+    names += [f"base.{p}" for p in FRAME_PARAMETERS]
+    names += [f"tool.{p}" for p in FRAME_PARAMETERS]
+    return tuple(names)
+
+
+def _frozen(values: object, shape: tuple[int, ...], name: str) -> FloatArray:
+    arr = np.array(values, dtype=np.float64)
+    if arr.shape != shape:
+        raise ModelError(f"field '{name}': expected shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A serial robot with revolute joints.
+
+    Attributes
+    ----------
+    name
+        Identifier, e.g. ``"abb-irb1410"``.
+    convention
+        ``"mdh"`` (modified D-H) or ``"dh"`` (standard D-H).
+    theta, d, a, alpha, beta
+        Per-joint kinematic parameters, shape (n,): joint offsets [rad], offsets
+        along z [m], link lengths [m], twists [rad], Hayati angles [rad].
+    q_min, q_max
+        Joint limits [rad], shape (n,).
+    base, tool
+        (x, y, z [m], a, b, c [rad]) of the base frame in the world and of the
+        measuring point in the flange frame.
+    stiffness, stiffness_std
+        Joint stiffness mean and standard deviation [N·m/rad]; NaN where unknown.
+    link_mass
+        Mass of link i (the body moved by joint i) [kg], shape (n,).
+    link_cog
+        Centre of gravity of link i in link frame i [m], shape (n, 3).
+    rated_load_kg
+        Rated payload [kg].
+    sources
+        Where each value comes from, keyed by field name.
+    estimates
+        Fields whose values are estimates, not sourced data; shown as such.
+    """
+
+    name: str
+    convention: Convention
+    theta: FloatArray
+    d: FloatArray
+    a: FloatArray
+    alpha: FloatArray
+    beta: FloatArray
+    q_min: FloatArray
+    q_max: FloatArray
+    base: FloatArray = field(default_factory=lambda: np.zeros(6))
+    tool: FloatArray = field(default_factory=lambda: np.zeros(6))
+    stiffness: FloatArray | None = None
+    stiffness_std: FloatArray | None = None
+    link_mass: FloatArray | None = None
+    link_cog: FloatArray | None = None
+    rated_load_kg: float = 0.0
+    description: str = ""
+    sources: Mapping[str, str] = field(default_factory=dict)
+    estimates: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        if self.convention not in ("mdh", "dh"):
+            raise ModelError(
+                f"field 'convention': {self.convention!r} is not known; use 'mdh' or 'dh'"
+            )
+        n = len(np.atleast_1d(self.theta))
+        if n < 1:
+            raise ModelError("field 'joints': a robot needs at least one joint")
+        put = object.__setattr__
+        for name in ("theta", "d", "a", "alpha", "beta", "q_min", "q_max"):
+            put(self, name, _frozen(getattr(self, name), (n,), name))
+        put(self, "base", _frozen(self.base, (6,), "base"))
+        put(self, "tool", _frozen(self.tool, (6,), "tool"))
+        put(self, "stiffness", _frozen(_or_nan(self.stiffness, n), (n,), "stiffness"))
+        put(self, "stiffness_std", _frozen(_or_nan(self.stiffness_std, n), (n,), "stiffness_std"))
+        put(self, "link_mass", _frozen(_or_zero(self.link_mass, (n,)), (n,), "link_mass"))
+        put(self, "link_cog", _frozen(_or_zero(self.link_cog, (n, 3)), (n, 3), "link_cog"))
+        put(self, "sources", dict(self.sources))
+        put(self, "estimates", frozenset(self.estimates))
+        arrays = [self.theta, self.d, self.a, self.alpha, self.beta, self.q_min, self.q_max,
+                  self.base, self.tool, self.link_mass, self.link_cog]
+        for arr_name, arr in zip(
+            ("theta", "d", "a", "alpha", "beta", "q_min", "q_max", "base", "tool",
+             "link_mass", "link_cog"), arrays, strict=True):
+            if not np.all(np.isfinite(arr)):
+                raise ModelError(f"field '{arr_name}': all values must be finite numbers")
+        bad = np.flatnonzero(self.q_min >= self.q_max)
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise ModelError(
+                f"joint {i}: lower limit must be below the upper limit "
+                f"(got {np.degrees(self.q_min[i - 1]):g}° ≥ {np.degrees(self.q_max[i - 1]):g}°)"
+            )
+
+    # --- shape and parameter vector -------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return len(self.theta)
+
+    @property
+    def base_T(self) -> FloatArray:
+        """Base frame as a 4×4 transform [m]."""
+        return pose_from_xyzabc(self.base)
+
+    @property
+    def tool_T(self) -> FloatArray:
+        """Measuring point in the flange frame as a 4×4 transform [m]."""
+        return pose_from_xyzabc(self.tool)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of :meth:`kinematic_vector`'s entries."""
+        return kinematic_parameter_names(self.n_joints)
+
+    def kinematic_vector(self) -> FloatArray:
+        """All kinematic parameters as one vector (SI units), ordered as
+        :attr:`parameter_names`: per joint theta, d, a, alpha, beta; then base, tool."""
+        joints = np.stack([self.theta, self.d, self.a, self.alpha, self.beta], axis=1)
+        return np.concatenate([joints.ravel(), self.base, self.tool])
+
+    def with_kinematic_vector(self, vector: FloatArray) -> RobotModel:
+        """A copy with the kinematic parameters replaced by ``vector`` (SI units)."""
+        v = np.asarray(vector, dtype=np.float64)
+        n = self.n_joints
+        if v.shape != (5 * n + 12,):
+            raise ModelError(f"kinematic vector: expected shape ({5 * n + 12},), got {v.shape}")
+        j = v[: 5 * n].reshape(n, 5)
+        return replace(
+            self, theta=j[:, 0], d=j[:, 1], a=j[:, 2], alpha=j[:, 3], beta=j[:, 4],
+            base=v[5 * n : 5 * n + 6], tool=v[5 * n + 6 :],
+        )
+
+    def with_parameters(self, **changes: float) -> RobotModel:
+        """A copy with named kinematic parameters set, e.g. ``theta2=-1.57`` or
+        ``**{"tool.z": 0.12}`` (SI units)."""
+        names = self.parameter_names
+        v = self.kinematic_vector()
+        for key, value in changes.items():
+            if key not in names:
+                raise ModelError(f"unknown kinematic parameter '{key}'; known: {', '.join(names)}")
+            v[names.index(key)] = value
+        return self.with_kinematic_vector(v)
+
+    def with_tool(self, tool: FloatArray) -> RobotModel:
+        """A copy with the measuring point set to (x, y, z [m], a, b, c [rad]) in the flange."""
+        return replace(self, tool=np.asarray(tool, dtype=np.float64))
+
+    def with_stiffness(self, stiffness: FloatArray) -> RobotModel:
+        """A copy with the joint stiffness means replaced [N·m/rad]."""
+        return replace(self, stiffness=np.asarray(stiffness, dtype=np.float64))
+
+    def within_limits(self, q: FloatArray, tol: float = 1e-9) -> np.ndarray:
+        """Whether each configuration (..., n) [rad] lies within the joint limits."""
+        q = np.asarray(q, dtype=np.float64)
+        return np.all((q >= self.q_min - tol) & (q <= self.q_max + tol), axis=-1)
+
+    # --- kinematics (thin wrappers over robometry.kinematics) -------------------------
+    def fk(self, q: FloatArray, *, flange: bool = False) -> FloatArray:
+        """Pose (..., 4, 4) [m] of the measuring point (or the flange) for joints
+        q (..., n) [rad]; see :func:`robometry.kinematics.fk`."""
+        from robometry.kinematics.fk import fk
+
+        return fk(self, q, flange=flange)
+
+    def link_frames(self, q: FloatArray) -> FloatArray:
+        """All link frames (..., n + 1, 4, 4) [m] in the model's own convention."""
+        from robometry.kinematics.fk import link_frames
+
+        return link_frames(self, q)
+
+    def jacobian(self, q: FloatArray) -> FloatArray:
+        """Geometric Jacobian (..., 6, n) at the measuring point in the base frame."""
+        from robometry.kinematics.jacobian import geometric_jacobian
+
+        return geometric_jacobian(self, q)
+
+
+def _or_nan(values: object, n: int) -> object:
+    return np.full(n, np.nan) if values is None else values
+
+
+def _or_zero(values: object, shape: tuple[int, ...]) -> object:
+    return np.zeros(shape) if values is None else values
