@@ -4,8 +4,10 @@ Standard D-H row i is ``Rz(θi) Tz(di) Tx(ai) Rx(αi) Ry(βi)``; modified D-H ro
 ``Rx(α'i) Tx(a'i) Ry(β'i) Rz(θi) Tz(di)``. Because Tx and Rx commute, regrouping the
 product moves each (a, α, β) triple one row along the chain; the triple that falls
 off the end goes into the tool (DH → MDH) or the base (MDH → DH) frame. Forward
-kinematics to the flange and the measuring point are unchanged; link frames move,
-so the links' centres of gravity are re-expressed in the new frames.
+kinematics to the measuring point is unchanged, and so is the flange, except after
+DH → MDH when the last D-H row has a, α or β ≠ 0: that tail can only live in the MDH
+tool, so the MDH "flange" is then the last joint frame. Link frames move, so the
+links' centres of gravity are re-expressed in the new frames.
 """
 
 from __future__ import annotations

@@ -1,0 +1,5 @@
+"""``python -m robometry`` runs the command line."""
+
+from robometry.cli import main
+
+main()

@@ -1,0 +1,44 @@
+"""The ``robometry`` command line (typer + rich).
+
+Each submodule adds its commands to :data:`app` through ``register``. Errors derived
+from :class:`~robometry.errors.RobometryError` are printed without a traceback and
+exit with status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+from robometry.errors import RobometryError
+
+app = typer.Typer(
+    name="robometry",
+    help="Metrology of serial industrial robots: ISO 9283 tests, calibration, sensitivity.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+err_console = Console(stderr=True)
+
+
+def main() -> None:
+    """Console entry point."""
+    try:
+        app()
+    except RobometryError as exc:
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        sys.exit(2)
+
+
+def _register_all() -> None:
+    from robometry.cli import kinematics, robots
+
+    robots.register(app)
+    kinematics.register(app)
+
+
+_register_all()

@@ -1,0 +1,99 @@
+"""``robometry fk`` and ``robometry ik``: kinematics at the command line (mm, deg)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from robometry.errors import InputError
+from robometry.robot import load_robot
+from robometry.spatial import DEG, MM, pose_from_xyzabc, xyzabc_from_pose
+
+console = Console()
+
+
+def parse_floats(text: str, count: int, option: str) -> np.ndarray:
+    """Comma-separated numbers of ``option``, exactly ``count`` of them."""
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    try:
+        values = np.array([float(p) for p in parts])
+    except ValueError:
+        raise InputError(f"{option}: '{text}' is not a list of numbers; "
+                         f"give {count} comma-separated values") from None
+    if values.shape != (count,) or not np.all(np.isfinite(values)):
+        raise InputError(f"{option}: expected {count} finite comma-separated values, "
+                         f"got {len(parts)} in '{text}'")
+    return values
+
+
+def pose_record(xyzabc: np.ndarray) -> dict[str, float]:
+    """A pose (x, y, z [m], a, b, c [rad]) as a record in mm and deg."""
+    keys = ("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg")
+    scale = np.array([1 / MM] * 3 + [1 / DEG] * 3)
+    return {k: float(v) for k, v in zip(keys, xyzabc * scale, strict=True)}
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``fk`` and ``ik`` to ``app``."""
+
+    @app.command("fk")
+    def fk_command(
+        robot: str = typer.Argument(..., help="Built-in robot name or robot TOML file."),
+        joints_deg: str = typer.Option(..., "--joints-deg", help="Joint angles q1,...,qn [deg]."),
+        flange: bool = typer.Option(False, help="Report the flange instead of the measuring point."),
+        as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    ) -> None:
+        """Forward kinematics: pose of the measuring point for given joint angles."""
+        model = load_robot(robot)
+        q = parse_floats(joints_deg, model.n_joints, "--joints-deg") * DEG
+        if not model.within_limits(q):
+            bad = [i + 1 for i in range(model.n_joints)
+                   if not model.q_min[i] <= q[i] <= model.q_max[i]]
+            console.print(f"[yellow]warning:[/] joint(s) {bad} outside their limits")
+        record = pose_record(xyzabc_from_pose(model.fk(q, flange=flange)))
+        frame = "flange" if flange or not np.any(model.tool) else "measuring point"
+        if as_json:
+            print(json.dumps({"robot": model.name, "frame": frame,
+                              "joints_deg": (q / DEG).tolist(), "pose": record}, indent=2))
+            return
+        table = Table(title=f"{model.name}: {frame} in the base frame "
+                      "(ISO 9283 fixed-axis angles a, b, c)")
+        for k in record:
+            table.add_column(k, justify="right")
+        table.add_row(*(f"{v:.4f}" for v in record.values()))
+        console.print(table)
+
+    @app.command("ik")
+    def ik_command(
+        robot: str = typer.Argument(..., help="Built-in robot name or robot TOML file."),
+        pose: str = typer.Option(..., "--pose", help="Target x,y,z [mm],a,b,c [deg]."),
+        as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    ) -> None:
+        """Inverse kinematics: every joint solution (branch) reaching a pose."""
+        from robometry.kinematics.ik import ik_all
+
+        model = load_robot(robot)
+        v = parse_floats(pose, 6, "--pose") * np.array([MM] * 3 + [DEG] * 3)
+        sols = ik_all(model, pose_from_xyzabc(v))
+        found = [(name, sols.q[i] / DEG) for i, name in enumerate(sols.branches)
+                 if sols.valid[i]]
+        if not found:
+            raise InputError(
+                f"--pose {pose}: no joint solution within {model.name}'s joint limits reaches "
+                "this pose; check the position against the robot's reach and the orientation")
+        if as_json:
+            print(json.dumps({"robot": model.name, "pose": pose_record(v),
+                              "solutions": [{"branch": n, "joints_deg": q.tolist()}
+                                            for n, q in found]}, indent=2))
+            return
+        table = Table(title=f"{model.name}: joint solutions [deg]")
+        table.add_column("branch")
+        for i in range(model.n_joints):
+            table.add_column(f"q{i + 1}", justify="right")
+        for name, q in found:
+            table.add_row(name, *(f"{x:.4f}" for x in q))
+        console.print(table)
