@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_q
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import robometry
+from conftest import random_q
 from robometry.errors import KinematicsError
 from robometry.kinematics import fk, link_frames
 from robometry.robot.convert import dh_to_mdh, mdh_to_dh

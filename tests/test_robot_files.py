@@ -59,7 +59,7 @@ def test_good_file_loads_in_si_units(tmp_path: Path) -> None:
     np.testing.assert_allclose(model.d, [0.1, 0.0])
     np.testing.assert_allclose(model.alpha, [0.0, np.pi / 2])
     np.testing.assert_allclose(model.q_max, [np.pi / 2] * 2)
-    assert model.stiffness is not None and np.isnan(model.stiffness[1])
+    assert np.isnan(model.stiffness[1])
     assert model.stiffness[0] == 1000.0
 
 
@@ -117,7 +117,6 @@ def test_builtins_have_sources_and_flag_estimates(robot: robometry.RobotModel) -
     if robot.name == "kuka-kr240":
         assert "stiffness" in robot.estimates
     if robot.name == "abb-irb1410":
-        assert robot.stiffness is not None
         assert np.isnan(robot.stiffness[0])  # paper Table 5: joint 1 not identified
         np.testing.assert_allclose(robot.stiffness[1:], [3.23e5, 1.60e5, 6.17e4, 3.67e4, 5.71e3])
 
@@ -127,7 +126,6 @@ def test_abb_centres_of_gravity_are_carried_with_their_links() -> None:
     they come back at the same place at q = 0."""
     abb = robometry.load_robot("abb-irb1410")
     F = abb.link_frames(np.zeros(6))
-    assert abb.link_cog is not None
     world = F[2, :3, :3] @ abb.link_cog[1] + F[2, :3, 3]
     np.testing.assert_allclose(world * 1e3, [176.23, 0.43, 743.21], atol=1e-9)
     world = F[3, :3, :3] @ abb.link_cog[2] + F[3, :3, 3]
@@ -141,7 +139,6 @@ def test_save_and_load_round_trip(robot: robometry.RobotModel, tmp_path: Path) -
     again = robometry.load_robot(path)
     np.testing.assert_allclose(again.kinematic_vector(), model.kinematic_vector(), atol=1e-15)
     np.testing.assert_allclose(again.q_min, model.q_min, atol=1e-15)
-    assert model.link_cog is not None and again.link_cog is not None
     np.testing.assert_allclose(again.link_cog, model.link_cog, atol=1e-15)
     np.testing.assert_array_equal(np.isnan(again.stiffness), np.isnan(model.stiffness))
     assert again.estimates == model.estimates

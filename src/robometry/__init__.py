@@ -9,4 +9,11 @@ from robometry.robot import RobotModel, builtin_robots, load_robot, save_robot
 
 __version__ = "0.1.0"
 
-__all__ = ["RobometryError", "RobotModel", "__version__", "builtin_robots", "load_robot", "save_robot"]
+__all__ = [
+    "RobometryError",
+    "RobotModel",
+    "__version__",
+    "builtin_robots",
+    "load_robot",
+    "save_robot",
+]

@@ -44,7 +44,7 @@ def register(app: typer.Typer) -> None:
     def fk_command(
         robot: str = typer.Argument(..., help="Built-in robot name or robot TOML file."),
         joints_deg: str = typer.Option(..., "--joints-deg", help="Joint angles q1,...,qn [deg]."),
-        flange: bool = typer.Option(False, help="Report the flange instead of the measuring point."),
+        flange: bool = typer.Option(False, help="Report the flange, not the measuring point."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     ) -> None:
         """Forward kinematics: pose of the measuring point for given joint angles."""

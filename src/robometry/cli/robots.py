@@ -44,8 +44,6 @@ def parameter_tables(model: RobotModel) -> tuple[Table, Table]:
             f"{np.degrees(model.beta[i]):g}", f"{np.degrees(model.q_min[i]):g}",
             f"{np.degrees(model.q_max[i]):g}",
         )
-    assert model.stiffness is not None and model.stiffness_std is not None
-    assert model.link_mass is not None and model.link_cog is not None
     est = " (estimate)" if "stiffness" in model.estimates else ""
     dyn = Table(title=f"{model.name}: joint stiffness{est} k ± σ_k in N·m/rad, link mass in kg, "
                 "centre of gravity in the link frame in mm")
@@ -70,7 +68,9 @@ def register(app: typer.Typer) -> None:
     app.add_typer(robot_app, name="robot")
 
     @robot_app.command("show")
-    def show(name: str = typer.Argument(..., help="Built-in robot name or robot TOML file.")) -> None:
+    def show(
+        name: str = typer.Argument(..., help="Built-in robot name or robot TOML file."),
+    ) -> None:
         """Print the parameter table of a robot with units and sources."""
         model = load_robot(name)
         for table in parameter_tables(model):

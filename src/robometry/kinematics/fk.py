@@ -17,7 +17,7 @@ from robometry.errors import KinematicsError
 from robometry.kinematics import _kernels
 from robometry.robot.convert import dh_to_mdh
 from robometry.robot.model import RobotModel
-from robometry.spatial import FloatArray, pose, rotx, roty, rotz
+from robometry.spatial import FloatArray, inv_pose, pose, rotx, roty, rotz
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ def chain_constants(model: RobotModel) -> ChainConstants:
     pA[:, 0] = mdh.a
     pA += mdh.d[:, None] * M[:, :, 2]
     # For a converted DH model the MDH tool holds the last row's Tx·Rx·Ry: the flange.
-    flange = mdh.tool_T @ np.linalg.inv(model.tool_T)
+    flange = mdh.tool_T @ inv_pose(model.tool_T)
     return ChainConstants(mdh.theta.copy(), M, pA, mdh.base_T, mdh.tool_T, flange)
 
 
@@ -83,12 +83,10 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False) -> FloatArray:
 def row_transforms(model: RobotModel, theta_rad: FloatArray, i: int) -> FloatArray:
     """Transform of row i (0-based) of the model's own convention for joint angles
     ``theta_rad`` (already including the offset), batched → (..., 4, 4)."""
-    zeros = np.zeros(theta_rad.shape + (3,))
+    joint = pose(rotz(theta_rad), np.broadcast_to([0.0, 0.0, model.d[i]], (*theta_rad.shape, 3)))
     if model.convention == "mdh":
         head = pose(rotx(model.alpha[i]) @ roty(model.beta[i]), [model.a[i], 0.0, 0.0])
-        joint = pose(rotz(theta_rad), zeros + [0.0, 0.0, model.d[i]])
         return head @ joint
-    joint = pose(rotz(theta_rad), zeros + [0.0, 0.0, model.d[i]])
     tail = pose(rotx(model.alpha[i]) @ roty(model.beta[i]), [model.a[i], 0.0, 0.0])
     return joint @ tail
 

@@ -42,14 +42,17 @@ def point_jacobian(model: RobotModel, q: ArrayLike, link: int, point_m: ArrayLik
     joints beyond ``link`` are zero: they do not move the point.
     """
     if not 1 <= link <= model.n_joints:
-        raise KinematicsError(f"link {link} does not exist; {model.name} has links 1..{model.n_joints}")
+        raise KinematicsError(
+            f"link {link} does not exist; {model.name} has links 1..{model.n_joints}"
+        )
     frames = link_frames(model, q)
     axes, origins = joint_axes(model, q)
     F = frames[..., link, :, :]
     p = np.einsum("...ij,...j->...i", F[..., :3, :3], np.asarray(point_m, dtype=np.float64))
     p = p + F[..., :3, 3]
     J = np.zeros((*p.shape[:-1], 3, model.n_joints))
-    J[..., :, :link] = np.swapaxes(np.cross(axes[..., :link, :], p[..., None, :] - origins[..., :link, :]), -1, -2)
+    lever = p[..., None, :] - origins[..., :link, :]
+    J[..., :, :link] = np.swapaxes(np.cross(axes[..., :link, :], lever), -1, -2)
     return J
 
 

@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from robometry.robot.model import RobotModel
-from robometry.spatial import FloatArray, pose, rotx, roty, xyzabc_from_pose
+from robometry.spatial import FloatArray, inv_pose, pose, rotx, roty, xyzabc_from_pose
 
 
 def _tx_rx_ry(a_m: float, alpha_rad: float, beta_rad: float) -> FloatArray:
@@ -52,14 +52,13 @@ def mdh_to_dh(model: RobotModel) -> RobotModel:
     alpha = np.concatenate([model.alpha[1:], [0.0]])
     beta = np.concatenate([model.beta[1:], [0.0]])
     tails = [_tx_rx_ry(x, al, b) for x, al, b in zip(a, alpha, beta, strict=True)]
-    inverse_tails = [np.linalg.inv(t) for t in tails]
+    inverse_tails = [inv_pose(t) for t in tails]
     return replace(
         model, convention="dh", a=a, alpha=alpha, beta=beta, base=base,
         link_cog=_move_points(inverse_tails, model.link_cog),
     )
 
 
-def _move_points(transforms: list[FloatArray], points: FloatArray | None) -> FloatArray:
+def _move_points(transforms: list[FloatArray], points: FloatArray) -> FloatArray:
     """Apply transform i to point i (link centres of gravity between link frames)."""
-    assert points is not None
     return np.stack([(T @ np.append(p, 1.0))[:3] for T, p in zip(transforms, points, strict=True)])

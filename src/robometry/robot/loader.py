@@ -32,8 +32,8 @@ from __future__ import annotations
 
 import math
 import tomllib
-from importlib import resources
 from dataclasses import replace
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -255,11 +255,13 @@ def parse_robot(doc: dict[str, Any], probs: _Problems) -> RobotModel:
         probs.add("links.cog_frame", f"must be \"link\" or \"base-at-zero\", got {cog_frame!r}")
     probs.raise_if_any()
 
+    arr = {key: np.array(values) for key, values in rows.items()}
     model = RobotModel(
-        name=name, convention=convention, theta=rows["theta"], d=rows["d"], a=rows["a"],
-        alpha=rows["alpha"], beta=rows["beta"], q_min=rows["min"], q_max=rows["max"],
-        base=base, tool=tool, stiffness=rows["k"], stiffness_std=rows["k_std"],
-        link_mass=rows["mass"], link_cog=np.array(cogs), rated_load_kg=rated,
+        name=name, convention="dh" if convention == "dh" else "mdh", theta=arr["theta"],
+        d=arr["d"], a=arr["a"], alpha=arr["alpha"], beta=arr["beta"], q_min=arr["min"],
+        q_max=arr["max"], base=np.array(base), tool=np.array(tool), stiffness=arr["k"],
+        stiffness_std=arr["k_std"], link_mass=arr["mass"], link_cog=np.array(cogs),
+        rated_load_kg=rated,
         description=str(doc.get("description", "")), sources=sources,
         estimates=frozenset(estimates),
     )
@@ -285,8 +287,8 @@ def _cogs_to_link_frames(model: RobotModel) -> RobotModel:
     from robometry.kinematics.fk import link_frames  # the kinematics package imports robot
 
     frames = link_frames(model, np.zeros(model.n_joints))[1:]
-    assert model.link_cog is not None and model.link_mass is not None
-    local = np.einsum("nij,nj->ni", inv_pose(frames), np.c_[model.link_cog, np.ones(model.n_joints)])
+    homogeneous = np.c_[model.link_cog, np.ones(model.n_joints)]
+    local = np.einsum("nij,nj->ni", inv_pose(frames), homogeneous)
     # Massless links carry no centre of gravity; keep theirs at the frame origin.
     return replace(model, link_cog=np.where(model.link_mass[:, None] > 0, local[:, :3], 0.0))
 
@@ -294,8 +296,6 @@ def _cogs_to_link_frames(model: RobotModel) -> RobotModel:
 def robot_document(model: RobotModel) -> dict[str, Any]:
     """The TOML document of ``model`` in mm and degrees (inverse of :func:`parse_robot`)."""
     joints = []
-    assert model.stiffness is not None and model.stiffness_std is not None
-    assert model.link_mass is not None and model.link_cog is not None
     for i in range(model.n_joints):
         row: dict[str, Any] = {
             "theta": float(np.degrees(model.theta[i])), "d": float(model.d[i] / MM),

@@ -73,11 +73,12 @@ class RobotModel:
         (x, y, z [m], a, b, c [rad]) of the base frame in the world and of the
         measuring point in the flange frame.
     stiffness, stiffness_std
-        Joint stiffness mean and standard deviation [N·m/rad]; NaN where unknown.
+        Joint stiffness mean and standard deviation [N·m/rad]; NaN where unknown
+        (all NaN when not given).
     link_mass
-        Mass of link i (the body moved by joint i) [kg], shape (n,).
+        Mass of link i (the body moved by joint i) [kg], shape (n,); zeros when not given.
     link_cog
-        Centre of gravity of link i in link frame i [m], shape (n, 3).
+        Centre of gravity of link i in link frame i [m], shape (n, 3); zeros when not given.
     rated_load_kg
         Rated payload [kg].
     sources
@@ -97,10 +98,10 @@ class RobotModel:
     q_max: FloatArray
     base: FloatArray = field(default_factory=lambda: np.zeros(6))
     tool: FloatArray = field(default_factory=lambda: np.zeros(6))
-    stiffness: FloatArray | None = None
-    stiffness_std: FloatArray | None = None
-    link_mass: FloatArray | None = None
-    link_cog: FloatArray | None = None
+    stiffness: FloatArray = field(default_factory=lambda: np.empty(0))
+    stiffness_std: FloatArray = field(default_factory=lambda: np.empty(0))
+    link_mass: FloatArray = field(default_factory=lambda: np.empty(0))
+    link_cog: FloatArray = field(default_factory=lambda: np.empty(0))
     rated_load_kg: float = 0.0
     description: str = ""
     sources: Mapping[str, str] = field(default_factory=dict)
@@ -119,10 +120,11 @@ class RobotModel:
             put(self, name, _frozen(getattr(self, name), (n,), name))
         put(self, "base", _frozen(self.base, (6,), "base"))
         put(self, "tool", _frozen(self.tool, (6,), "tool"))
-        put(self, "stiffness", _frozen(_or_nan(self.stiffness, n), (n,), "stiffness"))
-        put(self, "stiffness_std", _frozen(_or_nan(self.stiffness_std, n), (n,), "stiffness_std"))
-        put(self, "link_mass", _frozen(_or_zero(self.link_mass, (n,)), (n,), "link_mass"))
-        put(self, "link_cog", _frozen(_or_zero(self.link_cog, (n, 3)), (n, 3), "link_cog"))
+        for name, shape, fill in (("stiffness", (n,), np.nan), ("stiffness_std", (n,), np.nan),
+                                  ("link_mass", (n,), 0.0), ("link_cog", (n, 3), 0.0)):
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            value = np.full(shape, fill) if value.size == 0 else value
+            put(self, name, _frozen(value, shape, name))
         put(self, "sources", dict(self.sources))
         put(self, "estimates", frozenset(self.estimates))
         arrays = [self.theta, self.d, self.a, self.alpha, self.beta, self.q_min, self.q_max,
@@ -201,7 +203,8 @@ class RobotModel:
     def within_limits(self, q: FloatArray, tol: float = 1e-9) -> np.ndarray:
         """Whether each configuration (..., n) [rad] lies within the joint limits."""
         q = np.asarray(q, dtype=np.float64)
-        return np.all((q >= self.q_min - tol) & (q <= self.q_max + tol), axis=-1)
+        inside: np.ndarray = np.all((q >= self.q_min - tol) & (q <= self.q_max + tol), axis=-1)
+        return inside
 
     # --- kinematics (thin wrappers over robometry.kinematics) -------------------------
     def fk(self, q: FloatArray, *, flange: bool = False) -> FloatArray:
@@ -223,10 +226,3 @@ class RobotModel:
 
         return geometric_jacobian(self, q)
 
-
-def _or_nan(values: object, n: int) -> object:
-    return np.full(n, np.nan) if values is None else values
-
-
-def _or_zero(values: object, shape: tuple[int, ...]) -> object:
-    return np.zeros(shape) if values is None else values
