@@ -82,7 +82,9 @@ def _plane(name: str) -> tuple[int, int, int, int]:
     return PLANES[name]
 
 
-def iso_points(cube: Cube, plane: str = "C1-C2-C7-C8", fraction: float = 0.1) -> dict[str, FloatArray]:
+def iso_points(
+    cube: Cube, plane: str = "C1-C2-C7-C8", fraction: float = 0.1
+) -> dict[str, FloatArray]:
     """Test points P1–P5 [m] (clause 6.8.4).
 
     P1 is the centre of the cube (the intersection of the plane's diagonals); P2…P5
