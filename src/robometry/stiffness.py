@@ -1,0 +1,139 @@
+"""Joint stiffness: the virtual joint model (VJM) with rigid links (paper Sec. 3.2, 4.2).
+
+Gravity acts on every link's mass at its centre of gravity (carried with its link)
+and on the test load at its CG offset in the flange frame. The joint torques
+τ = Σ_i J_i(q)ᵀ m_i g deflect the joints by Δθ = K⁻¹ τ. A controller that knows a
+stiffness model compensates by commanding q − Δθ_controller(q); any error in its
+model leaves a residual joint error and so a residual pose error.
+
+Joints with unknown stiffness (NaN, e.g. ABB joint 1 in paper Table 5) are treated
+as rigid: the paper argues that joint 1 of a floor-mounted arm carries no gravity
+torque about its vertical axis.
+
+Units: N·m, rad, N·m/rad, kg, m, m/s².
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from robometry.errors import InputError
+from robometry.kinematics.fk import joint_axes, link_frames
+from robometry.kinematics.jacobian import geometric_jacobian
+from robometry.robot.model import RobotModel
+from robometry.spatial import FloatArray
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+
+def _default_gravity() -> FloatArray:
+    return np.array([0.0, 0.0, -STANDARD_GRAVITY_M_S2])
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A test load: mass [kg] with its centre of gravity in the flange frame [m].
+
+    ISO 9283 Annex A gives axial and radial CG offsets per load category; the seed
+    paper uses 5 kg at 60 mm axial and 30 mm radial, i.e. ``cg_m = (0.03, 0, 0.06)``.
+    """
+
+    mass_kg: float
+    cg_m: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        cg = np.asarray(self.cg_m, dtype=np.float64)
+        if not (np.isfinite(self.mass_kg) and self.mass_kg >= 0):
+            raise InputError(f"load mass must be zero or positive (kg), got {self.mass_kg}")
+        if cg.shape != (3,) or not np.all(np.isfinite(cg)):
+            raise InputError(f"load CG offset must be three finite numbers, got {self.cg_m!r}")
+        object.__setattr__(self, "cg_m", cg)
+
+
+def gravity_torques(
+    model: RobotModel, q: ArrayLike, payload: Payload | None = None,
+    gravity_m_s2: ArrayLike | None = None,
+) -> FloatArray:
+    """Joint torques (..., n) [N·m] that gravity exerts on the joints at q (..., n).
+
+    ``gravity_m_s2`` is the gravity vector in the base frame (default straight down
+    the base z axis). The torque about joint j is z_j · Σ_{i ≥ j} (c_i − o_j) × m_i g
+    for the links i that joint j carries, plus the load on the last link.
+    """
+    g = _default_gravity() if gravity_m_s2 is None else np.asarray(gravity_m_s2, np.float64)
+    frames = link_frames(model, q)[..., 1:, :, :]  # (..., n, 4, 4)
+    axes, origins = joint_axes(model, q)
+    cog = np.einsum("...kij,kj->...ki", frames[..., :3, :3], model.link_cog) + frames[..., :3, 3]
+    force = model.link_mass[:, None] * g  # (n, 3)
+    moment = np.cross(cog, force)  # (..., n, 3)
+    force = np.broadcast_to(force, moment.shape).copy()
+    if payload is not None and payload.mass_kg > 0:
+        flange = frames[..., -1, :, :]
+        c_load = flange[..., :3, :3] @ payload.cg_m + flange[..., :3, 3]
+        f_load = payload.mass_kg * g
+        force[..., -1, :] += f_load
+        moment[..., -1, :] += np.cross(c_load, f_load)
+    # Sums over the links beyond each joint, from the tip: Σ_{i≥j}.
+    sum_force = np.flip(np.cumsum(np.flip(force, -2), axis=-2), -2)
+    sum_moment = np.flip(np.cumsum(np.flip(moment, -2), axis=-2), -2)
+    about_joint = sum_moment - np.cross(origins, sum_force)
+    tau: FloatArray = np.einsum("...ki,...ki->...k", axes, about_joint)
+    return tau
+
+
+def compliance(stiffness_nm_per_rad: ArrayLike) -> FloatArray:
+    """Joint compliances 1/k [rad/(N·m)]; unknown (NaN) or infinite stiffness → 0 (rigid)."""
+    k = np.asarray(stiffness_nm_per_rad, dtype=np.float64)
+    if np.any(k <= 0):
+        raise InputError(f"joint stiffness must be positive (N·m/rad), got {k.tolist()}")
+    return np.where(np.isfinite(k), 1.0 / np.where(np.isfinite(k), k, 1.0), 0.0)
+
+
+def joint_deflection(
+    model: RobotModel, q: ArrayLike, payload: Payload | None = None,
+    stiffness_nm_per_rad: ArrayLike | None = None, gravity_m_s2: ArrayLike | None = None,
+) -> FloatArray:
+    """Joint deflections Δθ = K⁻¹ τ (..., n) [rad] under gravity and the load.
+
+    ``stiffness_nm_per_rad`` overrides the model's stiffness means.
+    """
+    k = model.stiffness if stiffness_nm_per_rad is None else stiffness_nm_per_rad
+    deflection: FloatArray = compliance(k) * gravity_torques(model, q, payload, gravity_m_s2)
+    return deflection
+
+
+def compensated_command(
+    controller: RobotModel, q_target: ArrayLike, payload: Payload | None = None,
+    gravity_m_s2: ArrayLike | None = None,
+) -> FloatArray:
+    """Joint command (..., n) [rad] that, by the controller's own stiffness model,
+    deflects into ``q_target``. The robot settles where q = q_command + Δθ(q), so
+    reaching q_target needs q_command = q_target − Δθ_controller(q_target)."""
+    q_target = np.asarray(q_target, dtype=np.float64)
+    return q_target - joint_deflection(controller, q_target, payload, gravity_m_s2=gravity_m_s2)
+
+
+def deflected(
+    robot: RobotModel, q_command: ArrayLike, payload: Payload | None = None,
+    gravity_m_s2: ArrayLike | None = None, iterations: int = 4,
+) -> FloatArray:
+    """Attained joint angles (..., n) [rad] of a compliant robot commanded to
+    ``q_command``: the static equilibrium q = q_command + Δθ(q), by fixed-point
+    iteration (the map contracts by about |∂Δθ/∂q| ~ 1e-4, so four steps reach
+    float precision)."""
+    q_command = np.asarray(q_command, dtype=np.float64)
+    q = q_command.copy()
+    for _ in range(iterations):
+        q = q_command + joint_deflection(robot, q, payload, gravity_m_s2=gravity_m_s2)
+    return q
+
+
+def static_compliance(model: RobotModel, q: ArrayLike) -> FloatArray:
+    """Cartesian compliance C_X = J K⁻¹ Jᵀ (..., 6, 6) at the measuring point
+    (ISO 9283 clause 10 measures its translational block, in m/N)."""
+    J = geometric_jacobian(model, q)
+    C: FloatArray = np.einsum("...ik,k,...jk->...ij", J, compliance(model.stiffness), J)
+    return C
