@@ -139,3 +139,16 @@ def wrap_angle(angle_rad: ArrayLike) -> FloatArray:
     """Angles wrapped into [−π, π)."""
     t = np.asarray(angle_rad, dtype=np.float64)
     return (t + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def abc_rate_matrix(abc_rad: ArrayLike) -> FloatArray:
+    """E (..., 3, 3) mapping ISO angle rates to the angular velocity in the base frame,
+    ω = E · (ȧ, ḃ, ċ), for R = Rz(c) Ry(b) Rx(a): columns Rz(c)Ry(b)e_x, Rz(c)e_y, e_z.
+    Singular at b = ±π/2."""
+    abc = np.asarray(abc_rad, dtype=np.float64)
+    b, c = abc[..., 1], abc[..., 2]
+    cb, sb, cc, sc = np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    z, o = np.zeros_like(b), np.ones_like(b)
+    cols = [np.stack([cc * cb, sc * cb, -sb], -1), np.stack([-sc, cc, z], -1),
+            np.stack([z, z, o], -1)]
+    return np.stack(cols, axis=-1)

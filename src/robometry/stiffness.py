@@ -21,8 +21,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from robometry.errors import InputError
-from robometry.kinematics.fk import joint_axes, link_frames
+from robometry.kinematics import _kernels
+from robometry.kinematics.fk import as_joint_batch, chain_constants
 from robometry.kinematics.jacobian import geometric_jacobian
+from robometry.robot.convert import dh_to_mdh
 from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray
 
@@ -61,27 +63,20 @@ def gravity_torques(
 
     ``gravity_m_s2`` is the gravity vector in the base frame (default straight down
     the base z axis). The torque about joint j is z_j · Σ_{i ≥ j} (c_i − o_j) × m_i g
-    for the links i that joint j carries, plus the load on the last link.
+    over the links i that joint j carries, plus the load on the last link (fused
+    kernel, :func:`robometry.kinematics._kernels.gravity_torques_mdh`).
     """
     g = _default_gravity() if gravity_m_s2 is None else np.asarray(gravity_m_s2, np.float64)
-    frames = link_frames(model, q)[..., 1:, :, :]  # (..., n, 4, 4)
-    axes, origins = joint_axes(model, q)
-    cog = np.einsum("...kij,kj->...ki", frames[..., :3, :3], model.link_cog) + frames[..., :3, 3]
-    force = model.link_mass[:, None] * g  # (n, 3)
-    moment = np.cross(cog, force)  # (..., n, 3)
-    force = np.broadcast_to(force, moment.shape).copy()
-    if payload is not None and payload.mass_kg > 0:
-        flange = frames[..., -1, :, :]
-        c_load = flange[..., :3, :3] @ payload.cg_m + flange[..., :3, 3]
-        f_load = payload.mass_kg * g
-        force[..., -1, :] += f_load
-        moment[..., -1, :] += np.cross(c_load, f_load)
-    # Sums over the links beyond each joint, from the tip: Σ_{i≥j}.
-    sum_force = np.flip(np.cumsum(np.flip(force, -2), axis=-2), -2)
-    sum_moment = np.flip(np.cumsum(np.flip(moment, -2), axis=-2), -2)
-    about_joint = sum_moment - np.cross(origins, sum_force)
-    tau: FloatArray = np.einsum("...ki,...ki->...k", axes, about_joint)
-    return tau
+    qb, lead = as_joint_batch(model, q)
+    c = chain_constants(model)
+    mdh = dh_to_mdh(model)  # centres of gravity in the MDH link frames
+    load_mass = 0.0 if payload is None else payload.mass_kg
+    load_cg = np.zeros(3) if payload is None else payload.cg_m
+    load_point = (c.flange @ np.append(load_cg, 1.0))[:3]
+    out = np.empty_like(qb)
+    _kernels.gravity_torques_mdh(qb, c.offset, c.M, c.pA, c.base, mdh.link_mass,
+                                 np.ascontiguousarray(mdh.link_cog), load_mass, load_point, g, out)
+    return out.reshape(*lead, model.n_joints)
 
 
 def compliance(stiffness_nm_per_rad: ArrayLike) -> FloatArray:

@@ -134,3 +134,41 @@ def jacobian_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def
             J[3, j] = zx
             J[4, j] = zy
             J[5, j] = zz
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def gravity_torques_mdh(q, off, M, pA, base, mass, cog, load_mass, load_point, g, out):  # type: ignore[no-untyped-def]
+    """Joint torques out (N, n) [N·m] of gravity g (3,) [m/s²] on link masses (n,) [kg]
+    at centres cog (n, 3) [m] in the MDH link frames, plus a load of ``load_mass``
+    at ``load_point`` (3,) in the last MDH frame: τ_j = z_j · Σ_{i≥j} (c_i − o_j) × m_i g."""
+    N, n = q.shape
+    zo = np.empty((n, 9))  # axis z_j, origin o_j, centre of gravity c_j (world)
+    for k in range(N):
+        T = _start(base)
+        for j in range(n):
+            s, c = _sincos(q[k, j] + off[j])
+            T = _step(T, M[j], pA[j], s, c)
+            zo[j, 0], zo[j, 1], zo[j, 2] = T[2], T[5], T[8]
+            zo[j, 3], zo[j, 4], zo[j, 5] = T[9], T[10], T[11]
+            for r in range(3):
+                zo[j, 6 + r] = (T[3 * r] * cog[j, 0] + T[3 * r + 1] * cog[j, 1]
+                                + T[3 * r + 2] * cog[j, 2] + T[9 + r])
+        lx = T[0] * load_point[0] + T[1] * load_point[1] + T[2] * load_point[2] + T[9]
+        ly = T[3] * load_point[0] + T[4] * load_point[1] + T[5] * load_point[2] + T[10]
+        lz = T[6] * load_point[0] + T[7] * load_point[1] + T[8] * load_point[2] + T[11]
+        fx, fy, fz = load_mass * g[0], load_mass * g[1], load_mass * g[2]
+        mx, my, mz = ly * fz - lz * fy, lz * fx - lx * fz, lx * fy - ly * fx
+        for j in range(n - 1, -1, -1):
+            wx, wy, wz = mass[j] * g[0], mass[j] * g[1], mass[j] * g[2]
+            cx, cy, cz = zo[j, 6], zo[j, 7], zo[j, 8]
+            fx += wx
+            fy += wy
+            fz += wz
+            mx += cy * wz - cz * wy
+            my += cz * wx - cx * wz
+            mz += cx * wy - cy * wx
+            ox, oy, oz = zo[j, 3], zo[j, 4], zo[j, 5]
+            ax = mx - (oy * fz - oz * fy)
+            ay = my - (oz * fx - ox * fz)
+            az = mz - (ox * fy - oy * fx)
+            out[k, j] = zo[j, 0] * ax + zo[j, 1] * ay + zo[j, 2] * az
