@@ -22,9 +22,8 @@ from numpy.typing import ArrayLike
 
 from robometry.errors import InputError
 from robometry.kinematics import _kernels
-from robometry.kinematics.fk import as_joint_batch, chain_constants
+from robometry.kinematics.fk import as_joint_batch, kernel_constants, row_tails
 from robometry.kinematics.jacobian import geometric_jacobian
-from robometry.robot.convert import dh_to_mdh
 from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray
 
@@ -57,7 +56,7 @@ class Payload:
 
 def gravity_torques(
     model: RobotModel, q: ArrayLike, payload: Payload | None = None,
-    gravity_m_s2: ArrayLike | None = None,
+    gravity_m_s2: ArrayLike | None = None, kinematic_vectors: ArrayLike | None = None,
 ) -> FloatArray:
     """Joint torques (..., n) [N·m] that gravity exerts on the joints at q (..., n).
 
@@ -65,18 +64,29 @@ def gravity_torques(
     the base z axis). The torque about joint j is z_j · Σ_{i ≥ j} (c_i − o_j) × m_i g
     over the links i that joint j carries, plus the load on the last link (fused
     kernel, :func:`robometry.kinematics._kernels.gravity_torques_mdh`).
+    ``kinematic_vectors`` (R, P): R variants of the model, q (R, ..., n), as in ``fk``.
     """
     g = _default_gravity() if gravity_m_s2 is None else np.asarray(gravity_m_s2, np.float64)
-    qb, lead = as_joint_batch(model, q)
-    c = chain_constants(model)
-    mdh = dh_to_mdh(model)  # centres of gravity in the MDH link frames
+    qa = np.asarray(q, dtype=np.float64)
+    c = kernel_constants(model, qa, kinematic_vectors)
+    qb, lead = as_joint_batch(model, qa)
+    R, n = c.offset.shape
+    cog = np.broadcast_to(model.link_cog, (R, n, 3))
+    if model.convention == "dh":
+        # A D-H link frame is the MDH frame of the same joint times its row's Tx·Rx·Ry.
+        V = np.atleast_2d(model.kinematic_vector() if kinematic_vectors is None
+                          else np.asarray(kinematic_vectors, dtype=np.float64))
+        J = V[:, : 5 * n].reshape(R, n, 5)
+        tails = row_tails(J[..., 2], J[..., 3], J[..., 4])
+        cog = np.einsum("rnij,nj->rni", tails[..., :3, :3], model.link_cog) + tails[..., :3, 3]
     load_mass = 0.0 if payload is None else payload.mass_kg
     load_cg = np.zeros(3) if payload is None else payload.cg_m
-    load_point = (c.flange @ np.append(load_cg, 1.0))[:3]
+    load_point = np.einsum("rij,j->ri", c.flange[:, :3, :3], load_cg) + c.flange[:, :3, 3]
     out = np.empty_like(qb)
-    _kernels.gravity_torques_mdh(qb, c.offset, c.M, c.pA, c.base, mdh.link_mass,
-                                 np.ascontiguousarray(mdh.link_cog), load_mass, load_point, g, out)
-    return out.reshape(*lead, model.n_joints)
+    _kernels.gravity_torques_mdh(qb, c.offset, c.M, c.pA, c.base, model.link_mass,
+                                 np.ascontiguousarray(cog), load_mass,
+                                 np.ascontiguousarray(load_point), g, out)
+    return out.reshape(*lead, n)
 
 
 def compliance(stiffness_nm_per_rad: ArrayLike) -> FloatArray:
@@ -90,13 +100,21 @@ def compliance(stiffness_nm_per_rad: ArrayLike) -> FloatArray:
 def joint_deflection(
     model: RobotModel, q: ArrayLike, payload: Payload | None = None,
     stiffness_nm_per_rad: ArrayLike | None = None, gravity_m_s2: ArrayLike | None = None,
+    kinematic_vectors: ArrayLike | None = None,
 ) -> FloatArray:
     """Joint deflections Δθ = K⁻¹ τ (..., n) [rad] under gravity and the load.
 
-    ``stiffness_nm_per_rad`` overrides the model's stiffness means.
+    ``stiffness_nm_per_rad`` (n,) overrides the model's stiffness means. For R
+    variants (``kinematic_vectors`` (R, P), q (R, ..., n)) it may be (R, n): one
+    stiffness per variant.
     """
-    k = model.stiffness if stiffness_nm_per_rad is None else stiffness_nm_per_rad
-    deflection: FloatArray = compliance(k) * gravity_torques(model, q, payload, gravity_m_s2)
+    k = np.asarray(model.stiffness if stiffness_nm_per_rad is None else stiffness_nm_per_rad,
+                   dtype=np.float64)
+    tau = gravity_torques(model, q, payload, gravity_m_s2, kinematic_vectors)
+    c = compliance(k)
+    if c.ndim == 2:  # one row per variant: broadcast over the variant's own batch
+        c = c.reshape(c.shape[0], *([1] * (tau.ndim - 2)), c.shape[1])
+    deflection: FloatArray = c * tau
     return deflection
 
 
@@ -113,16 +131,18 @@ def compensated_command(
 
 def deflected(
     robot: RobotModel, q_command: ArrayLike, payload: Payload | None = None,
-    gravity_m_s2: ArrayLike | None = None, iterations: int = 4,
+    gravity_m_s2: ArrayLike | None = None, iterations: int = 4, *,
+    stiffness_nm_per_rad: ArrayLike | None = None, kinematic_vectors: ArrayLike | None = None,
 ) -> FloatArray:
     """Attained joint angles (..., n) [rad] of a compliant robot commanded to
     ``q_command``: the static equilibrium q = q_command + Δθ(q), by fixed-point
     iteration (the map contracts by about |∂Δθ/∂q| ~ 1e-4, so four steps reach
-    float precision)."""
+    float precision). Variants as in :func:`joint_deflection`."""
     q_command = np.asarray(q_command, dtype=np.float64)
     q = q_command.copy()
     for _ in range(iterations):
-        q = q_command + joint_deflection(robot, q, payload, gravity_m_s2=gravity_m_s2)
+        q = q_command + joint_deflection(robot, q, payload, stiffness_nm_per_rad, gravity_m_s2,
+                                         kinematic_vectors)
     return q
 
 

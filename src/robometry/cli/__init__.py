@@ -36,10 +36,14 @@ def main() -> None:
 
 
 def _register_all() -> None:
-    from robometry.cli import kinematics, robots
+    from robometry.cli import evaluate, kinematics, plan, robots, sensitivity, study
 
     robots.register(app)
     kinematics.register(app)
+    plan.register(app)
+    sensitivity.register(app)
+    evaluate.register(app)
+    study.register(app)
 
 
 _register_all()

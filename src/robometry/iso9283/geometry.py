@@ -105,7 +105,8 @@ def plane_normal(cube: Cube, plane: str) -> FloatArray:
     """Unit normal of a diagonal plane, shape (3,)."""
     k = cube.plane_corners_m(plane)
     n = np.cross(k[1] - k[0], k[2] - k[0])
-    return n / np.linalg.norm(n)
+    unit: FloatArray = n / np.linalg.norm(n)
+    return unit
 
 
 def arc_points(
@@ -142,7 +143,8 @@ def circle_path(cube: Cube, plane: str, diameter_m: float, n_points: int) -> Flo
     n = plane_normal(cube, plane)
     v = np.cross(n, u)
     t = np.linspace(0.0, 2.0 * np.pi, n_points, endpoint=False)[:, None]
-    return cube.center_m + 0.5 * diameter_m * (np.cos(t) * u + np.sin(t) * v)
+    points: FloatArray = cube.center_m + 0.5 * diameter_m * (np.cos(t) * u + np.sin(t) * v)
+    return points
 
 
 def rectangle_path(cube: Cube, plane: str, inset_fraction: float, n_per_side: int) -> FloatArray:

@@ -87,19 +87,26 @@ def _start(base):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
 def fk_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def]
-    """Poses out (N, 4, 4) = base · Π rows(q) · tool for joints q (N, n) [rad, m]."""
+    """Poses out (N, 4, 4) = base · Π rows(q) · tool for joints q (N, n) [rad, m].
+
+    The constants have a leading robot axis R (off (R, n), M (R, n, 3, 3), pA (R, n, 3),
+    base and tool (R, 4, 4)); poses come in R equal contiguous blocks, block r moved
+    by robot r (R = 1: one robot for all)."""
     N, n = q.shape
+    G = N // off.shape[0]
     for k in range(N):
-        T = _start(base)
+        r = k // G
+        T = _start(base[r])
         for j in range(n):
-            s, c = _sincos(q[k, j] + off[j])
-            T = _step(T, M[j], pA[j], s, c)
+            s, c = _sincos(q[k, j] + off[r, j])
+            T = _step(T, M[r, j], pA[r, j], s, c)
         r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = T
         o = out[k]
+        tl = tool[r]
         for col in range(4):
-            o[0, col] = r00 * tool[0, col] + r01 * tool[1, col] + r02 * tool[2, col]
-            o[1, col] = r10 * tool[0, col] + r11 * tool[1, col] + r12 * tool[2, col]
-            o[2, col] = r20 * tool[0, col] + r21 * tool[1, col] + r22 * tool[2, col]
+            o[0, col] = r00 * tl[0, col] + r01 * tl[1, col] + r02 * tl[2, col]
+            o[1, col] = r10 * tl[0, col] + r11 * tl[1, col] + r12 * tl[2, col]
+            o[2, col] = r20 * tl[0, col] + r21 * tl[1, col] + r22 * tl[2, col]
             o[3, col] = 0.0
         o[0, 3] += px
         o[1, 3] += py
@@ -108,17 +115,20 @@ def fk_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def jacobian_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def]
+def jacobian_mdh(q, off, M, pA, base, tl_all, out):  # type: ignore[no-untyped-def]
     """Geometric Jacobians out (N, 6, n) at the tool point, base frame: rows vx, vy, vz,
     ωx, ωy, ωz; column j = [z_j × (p − o_j); z_j] with z_j, o_j the axis and origin
-    of MDH frame j (the axis of joint j)."""
+    of MDH frame j (the axis of joint j). Constants per robot as in :func:`fk_mdh`."""
     N, n = q.shape
+    G = N // off.shape[0]
     zo = np.empty((n, 6))
     for k in range(N):
-        T = _start(base)
+        r = k // G
+        tool = tl_all[r]
+        T = _start(base[r])
         for j in range(n):
-            s, c = _sincos(q[k, j] + off[j])
-            T = _step(T, M[j], pA[j], s, c)
+            s, c = _sincos(q[k, j] + off[r, j])
+            T = _step(T, M[r, j], pA[r, j], s, c)
             zo[j, 0], zo[j, 1], zo[j, 2] = T[2], T[5], T[8]
             zo[j, 3], zo[j, 4], zo[j, 5] = T[9], T[10], T[11]
         ex = T[0] * tool[0, 3] + T[1] * tool[1, 3] + T[2] * tool[2, 3] + T[9]
@@ -137,22 +147,27 @@ def jacobian_mdh(q, off, M, pA, base, tool, out):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def gravity_torques_mdh(q, off, M, pA, base, mass, cog, load_mass, load_point, g, out):  # type: ignore[no-untyped-def]
+def gravity_torques_mdh(q, off, M, pA, base, mass, cog_all, load_mass, lp_all, g, out):  # type: ignore[no-untyped-def]
     """Joint torques out (N, n) [N·m] of gravity g (3,) [m/s²] on link masses (n,) [kg]
-    at centres cog (n, 3) [m] in the MDH link frames, plus a load of ``load_mass``
-    at ``load_point`` (3,) in the last MDH frame: τ_j = z_j · Σ_{i≥j} (c_i − o_j) × m_i g."""
+    at centres cog (R, n, 3) [m] in the MDH link frames, plus a load of ``load_mass``
+    at ``load_point`` (R, 3) in the last MDH frame: τ_j = z_j · Σ_{i≥j} (c_i − o_j) × m_i g.
+    Constants per robot as in :func:`fk_mdh`."""
     N, n = q.shape
+    G = N // off.shape[0]
     zo = np.empty((n, 9))  # axis z_j, origin o_j, centre of gravity c_j (world)
     for k in range(N):
-        T = _start(base)
+        r = k // G
+        cog = cog_all[r]
+        load_point = lp_all[r]
+        T = _start(base[r])
         for j in range(n):
-            s, c = _sincos(q[k, j] + off[j])
-            T = _step(T, M[j], pA[j], s, c)
+            s, c = _sincos(q[k, j] + off[r, j])
+            T = _step(T, M[r, j], pA[r, j], s, c)
             zo[j, 0], zo[j, 1], zo[j, 2] = T[2], T[5], T[8]
             zo[j, 3], zo[j, 4], zo[j, 5] = T[9], T[10], T[11]
-            for r in range(3):
-                zo[j, 6 + r] = (T[3 * r] * cog[j, 0] + T[3 * r + 1] * cog[j, 1]
-                                + T[3 * r + 2] * cog[j, 2] + T[9 + r])
+            for row in range(3):
+                zo[j, 6 + row] = (T[3 * row] * cog[j, 0] + T[3 * row + 1] * cog[j, 1]
+                                  + T[3 * row + 2] * cog[j, 2] + T[9 + row])
         lx = T[0] * load_point[0] + T[1] * load_point[1] + T[2] * load_point[2] + T[9]
         ly = T[3] * load_point[0] + T[4] * load_point[1] + T[5] * load_point[2] + T[10]
         lz = T[6] * load_point[0] + T[7] * load_point[1] + T[8] * load_point[2] + T[11]

@@ -15,33 +15,57 @@ from numpy.typing import ArrayLike
 
 from robometry.errors import KinematicsError
 from robometry.kinematics import _kernels
-from robometry.robot.convert import dh_to_mdh
 from robometry.robot.model import RobotModel
-from robometry.spatial import FloatArray, inv_pose, pose, rotx, roty, rotz
+from robometry.spatial import FloatArray, pose, pose_from_xyzabc, rotx, roty, rotz
 
 
 @dataclass(frozen=True)
 class ChainConstants:
-    """Per-joint constants of the modified D-H form of a model (see ``_kernels``)."""
+    """Per-joint constants of the modified D-H form of a model (see ``_kernels``);
+    with a leading axis R when built for several variants of one model."""
 
-    offset: FloatArray  # (n,) joint offsets theta [rad]
-    M: FloatArray  # (n, 3, 3) Rx(alpha) · Ry(beta)
-    pA: FloatArray  # (n, 3) constant translation of each row [m]
-    base: FloatArray  # (4, 4)
-    tool: FloatArray  # (4, 4) measuring point in the flange
-    flange: FloatArray  # (4, 4) flange in the last MDH frame (identity unless converted)
+    offset: FloatArray  # ([R,] n) joint offsets theta [rad]
+    M: FloatArray  # ([R,] n, 3, 3) Rx(alpha) · Ry(beta)
+    pA: FloatArray  # ([R,] n, 3) constant translation of each row [m]
+    base: FloatArray  # ([R,] 4, 4)
+    tool: FloatArray  # ([R,] 4, 4) measuring point in the last MDH frame
+    flange: FloatArray  # ([R,] 4, 4) flange in the last MDH frame (identity unless converted)
+
+
+def row_tails(a: FloatArray, alpha: FloatArray, beta: FloatArray) -> FloatArray:
+    """Tx(a) · Rx(α) · Ry(β) transforms (..., 4, 4) for parameter arrays (...)."""
+    return pose(rotx(alpha) @ roty(beta), np.stack([a, 0 * a, 0 * a], axis=-1))
+
+
+def chain_constants_batch(model: RobotModel, vectors: ArrayLike) -> ChainConstants:
+    """Kernel constants of R variants of ``model`` whose kinematic parameters are the
+    rows of ``vectors`` (R, P) (see ``RobotModel.kinematic_vector``); a standard D-H
+    chain is converted exactly to MDH (:mod:`robometry.robot.convert`)."""
+    V = np.atleast_2d(np.asarray(vectors, dtype=np.float64))
+    n = model.n_joints
+    if V.shape[1:] != (5 * n + 12,):
+        raise KinematicsError(f"kinematic vectors need shape (R, {5 * n + 12}), got {V.shape}")
+    J = V[:, : 5 * n].reshape(-1, n, 5)
+    theta, d, a, alpha, beta = (J[..., i] for i in range(5))
+    base = pose_from_xyzabc(V[:, 5 * n : 5 * n + 6])
+    tool = pose_from_xyzabc(V[:, 5 * n + 6 :])
+    flange = np.broadcast_to(np.eye(4), tool.shape).copy()
+    if model.convention == "dh":
+        # The last D-H row's Tx·Rx·Ry becomes the flange; the others move one row on.
+        flange = row_tails(a[:, -1], alpha[:, -1], beta[:, -1])
+        tool = flange @ tool
+        zero = np.zeros((len(V), 1))
+        a, alpha, beta = (np.concatenate([zero, x[:, :-1]], axis=1) for x in (a, alpha, beta))
+    M = rotx(alpha) @ roty(beta)
+    pA = d[..., None] * M[..., :, 2]
+    pA[..., 0] += a
+    return ChainConstants(np.ascontiguousarray(theta), M, pA, base, tool, flange)
 
 
 def chain_constants(model: RobotModel) -> ChainConstants:
-    """Kernel constants of ``model`` (standard D-H is converted exactly to MDH)."""
-    mdh = dh_to_mdh(model)
-    M = rotx(mdh.alpha) @ roty(mdh.beta)
-    pA = np.zeros((model.n_joints, 3))
-    pA[:, 0] = mdh.a
-    pA += mdh.d[:, None] * M[:, :, 2]
-    # For a converted DH model the MDH tool holds the last row's Tx·Rx·Ry: the flange.
-    flange = mdh.tool_T @ inv_pose(model.tool_T)
-    return ChainConstants(mdh.theta.copy(), M, pA, mdh.base_T, mdh.tool_T, flange)
+    """Kernel constants of ``model`` itself (no leading axis)."""
+    c = chain_constants_batch(model, model.kinematic_vector()[None])
+    return ChainConstants(c.offset[0], c.M[0], c.pA[0], c.base[0], c.tool[0], c.flange[0])
 
 
 def as_joint_batch(model: RobotModel, q: ArrayLike) -> tuple[FloatArray, tuple[int, ...]]:
@@ -56,7 +80,22 @@ def as_joint_batch(model: RobotModel, q: ArrayLike) -> tuple[FloatArray, tuple[i
     return np.ascontiguousarray(qa.reshape(-1, model.n_joints)), lead
 
 
-def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False) -> FloatArray:
+def kernel_constants(model: RobotModel, q: FloatArray, kinematic_vectors: ArrayLike | None
+                     ) -> ChainConstants:
+    """Constants with a leading robot axis for the kernels: one robot, or one per row of
+    ``kinematic_vectors`` — then q (R, ..., n) holds each robot's own block."""
+    if kinematic_vectors is None:
+        return chain_constants_batch(model, model.kinematic_vector()[None])
+    c = chain_constants_batch(model, kinematic_vectors)
+    R = c.offset.shape[0]
+    if q.ndim < 2 or q.shape[0] != R:
+        raise KinematicsError(f"with {R} kinematic variants the joints need a leading axis "
+                              f"of length {R}, got shape {q.shape}")
+    return c
+
+
+def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
+       kinematic_vectors: ArrayLike | None = None) -> FloatArray:
     """Pose of the measuring point (or of the flange) in the world frame.
 
     Parameters
@@ -64,16 +103,20 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False) -> FloatArray:
     model
         The robot.
     q
-        Joint angles [rad], shape (..., n).
+        Joint angles [rad], shape (..., n); with ``kinematic_vectors``, (R, ..., n).
     flange
         Return the flange (mechanical interface) instead of the measuring point.
+    kinematic_vectors
+        Optional (R, P) kinematic parameters of R variants of ``model`` (e.g. virtual
+        robots with drawn errors); variant r moves the joints ``q[r]``.
 
     Returns
     -------
     Poses (..., 4, 4) [m].
     """
-    qb, lead = as_joint_batch(model, q)
-    c = chain_constants(model)
+    qa = np.asarray(q, dtype=np.float64)
+    c = kernel_constants(model, qa, kinematic_vectors)
+    qb, lead = as_joint_batch(model, qa)
     tool = c.flange if flange else c.tool
     out = np.empty((qb.shape[0], 4, 4))
     _kernels.fk_mdh(qb, c.offset, c.M, c.pA, c.base, tool, out)

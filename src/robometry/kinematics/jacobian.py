@@ -20,16 +20,19 @@ from numpy.typing import ArrayLike
 
 from robometry.errors import KinematicsError
 from robometry.kinematics import _kernels
-from robometry.kinematics.fk import as_joint_batch, chain_constants, joint_axes, link_frames
+from robometry.kinematics.fk import as_joint_batch, joint_axes, kernel_constants, link_frames
 from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray, pose, rotx, roty, rotz
 
 
-def geometric_jacobian(model: RobotModel, q: ArrayLike, *, flange: bool = False) -> FloatArray:
+def geometric_jacobian(model: RobotModel, q: ArrayLike, *, flange: bool = False,
+                       kinematic_vectors: ArrayLike | None = None) -> FloatArray:
     """Geometric Jacobian (..., 6, n) of the measuring point (or flange) in the base
-    frame: ``[v; ω] = J q̇`` with v [m/s] and ω [rad/s] for q̇ [rad/s]."""
-    qb, lead = as_joint_batch(model, q)
-    c = chain_constants(model)
+    frame: ``[v; ω] = J q̇`` with v [m/s] and ω [rad/s] for q̇ [rad/s].
+    ``kinematic_vectors`` (R, P): R variants of the model, as in :func:`fk`."""
+    qa = np.asarray(q, dtype=np.float64)
+    c = kernel_constants(model, qa, kinematic_vectors)
+    qb, lead = as_joint_batch(model, qa)
     out = np.empty((qb.shape[0], 6, model.n_joints))
     _kernels.jacobian_mdh(qb, c.offset, c.M, c.pA, c.base, c.flange if flange else c.tool, out)
     return out.reshape(*lead, 6, model.n_joints)

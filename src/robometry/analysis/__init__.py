@@ -1,0 +1,1 @@
+"""Analyses built on the ISO evaluator: sensitivity, workspace maps, test-point design."""

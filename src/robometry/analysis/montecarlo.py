@@ -1,0 +1,147 @@
+"""Combined-error Monte Carlo (beyond the paper): virtual robots drawn with all their
+errors at once, each run through the ISO pose test.
+
+Every virtual robot gets kinematic parameters ~ N(nominal, σ) for all parameters
+with a known σ, joint stiffnesses ~ N(k, σ_k), and per-cycle joint errors
+~ N(μ, σ) (repeatability). The controller keeps the nominal model and compensates
+with the nominal stiffness. The real evaluator turns each robot's attained poses
+into AP and RP, so the result is the distribution of each test characteristic per
+test point and the probability that a test reports more than a threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robometry.analysis.sensitivity import DEFAULT_THRESHOLD_M, Band
+from robometry.errors import InputError
+from robometry.iso9283.evaluate import evaluate_pose_arrays
+from robometry.kinematics.fk import fk
+from robometry.robot.model import RobotModel
+from robometry.simulation.errors import ErrorModel
+from robometry.simulation.virtual_robot import VirtualRobot
+from robometry.spatial import MM, FloatArray, abc_from_rot
+from robometry.stiffness import Payload, deflected
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """Distributions over ``n_robots`` virtual robots, per test point, SI units.
+
+    ``AP_P`` and ``RP_l`` (n_robots, k) [m] are the raw samples; ``*_band`` their
+    mean and 5–95 % band; ``p_exceed_*`` the share of robots whose test result
+    exceeds ``threshold_m``.
+    """
+
+    points: tuple[str, ...]
+    n_robots: int
+    AP_P: FloatArray
+    RP_l: FloatArray
+    AP_band: Band
+    RP_band: Band
+    p_exceed_AP: FloatArray
+    p_exceed_RP: FloatArray
+    threshold_m: float
+
+
+def draw_robots(model: RobotModel, errors: ErrorModel, n_robots: int,
+                rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
+    """Kinematic vectors (R, P) and joint stiffnesses (R, n) of ``n_robots`` actual
+    robots, every error drawn jointly from its normal distribution."""
+    names = model.parameter_names
+    sigma = np.zeros(len(names))
+    for p, s in errors.kinematic.items():
+        sigma[names.index(p)] = s
+    V = model.kinematic_vector() + sigma * rng.standard_normal((n_robots, len(names)))
+    k_std = np.zeros(model.n_joints) if errors.stiffness_std is None else \
+        np.nan_to_num(errors.stiffness_std)
+    K = model.stiffness + k_std * rng.standard_normal((n_robots, model.n_joints))
+    if np.any(K[np.isfinite(K)] <= 0):
+        raise InputError("a drawn joint stiffness is not positive: the stiffness standard "
+                         "deviations are too large for a normal model; reduce them")
+    return V, K
+
+
+def combined_monte_carlo(
+    model: RobotModel, T_command: FloatArray, errors: ErrorModel, rng: np.random.Generator, *,
+    point_names: tuple[str, ...], seed_q: FloatArray | None = None,
+    payload: Payload | None = None, n_robots: int = 1000, n_cycles: int = 30,
+    threshold_m: float = DEFAULT_THRESHOLD_M, chunk: int = 500,
+    robots: tuple[FloatArray, FloatArray] | None = None,
+) -> MonteCarloResult:
+    """AP_P and RP_l of the ISO pose test at the command poses (k, 4, 4) over
+    ``n_robots`` virtual robots carrying all errors of ``errors`` at once.
+
+    ``robots`` gives already drawn robots (kinematic vectors, stiffnesses) from
+    :func:`draw_robots`, so that several plans can be tested on the same robots.
+    Robots are simulated ``chunk`` at a time, all in one batched kernel call per step.
+    """
+    k = len(point_names)
+    q_cmd = VirtualRobot(model, model, payload).joint_commands(T_command, seed_q)
+    V, K = draw_robots(model, errors, n_robots, rng) if robots is None else robots
+    n_robots = len(V)
+    ap = np.empty((n_robots, k))
+    rp = np.empty((n_robots, k))
+    cmd_p, cmd_abc = T_command[:, :3, 3], abc_from_rot(T_command[:, :3, :3])
+    for start in range(0, n_robots, chunk):
+        sl = slice(start, min(start + chunk, n_robots))
+        R = sl.stop - sl.start
+        q = np.broadcast_to(q_cmd[None, :, None, :], (R, k, n_cycles, model.n_joints))
+        if errors.repeatability is not None:
+            q = q + errors.repeatability.sample(rng, (R, k, n_cycles))
+        if np.any(np.isfinite(model.stiffness)):
+            q = deflected(model, q, payload, stiffness_nm_per_rad=K[sl],
+                          kinematic_vectors=V[sl])
+        T = fk(model, q, kinematic_vectors=V[sl])
+        batch = evaluate_pose_arrays(T[..., :3, 3], cmd_p, abc_from_rot(T[..., :3, :3]),
+                                     cmd_abc)
+        ap[sl] = batch.accuracy.AP_P
+        rp[sl] = batch.repeatability.RP_l
+    return MonteCarloResult(point_names, n_robots, ap, rp, Band.of(ap), Band.of(rp),
+                            np.mean(ap > threshold_m, axis=0), np.mean(rp > threshold_m, axis=0),
+                            threshold_m)
+
+
+def monte_carlo_json(r: MonteCarloResult) -> dict[str, object]:
+    """Per test point: mean and 5–95 % band of AP_P and RP_l [mm] and the probability
+    that each exceeds the threshold."""
+    def band(b: Band, i: int) -> dict[str, float]:
+        return {"mean": float(b.mean[i] / MM), "p5": float(b.p5[i] / MM),
+                "p95": float(b.p95[i] / MM)}
+
+    return {
+        "n_robots": r.n_robots, "threshold_mm": r.threshold_m / MM,
+        "points": {p: {"AP_P": band(r.AP_band, i), "RP_l": band(r.RP_band, i),
+                       "p_exceed_AP_P": float(r.p_exceed_AP[i]),
+                       "p_exceed_RP_l": float(r.p_exceed_RP[i])}
+                   for i, p in enumerate(r.points)},
+    }
+
+
+@dataclass(frozen=True)
+class ArcValidation:
+    """The paper's Tables 15–16 on simulated robots: AP_P of the ISO points and of the
+    arc points on the same drawn robots, and the increase of the mean AP_P [%]."""
+
+    iso: MonteCarloResult
+    arc: MonteCarloResult
+    increase_percent: FloatArray  # (n_robots,)
+
+
+def validate_arc(
+    model: RobotModel, errors: ErrorModel, rng: np.random.Generator, *,
+    iso_poses: FloatArray, iso_names: tuple[str, ...], iso_q: FloatArray,
+    arc_poses: FloatArray, arc_names: tuple[str, ...], arc_q: FloatArray,
+    payload: Payload | None, n_robots: int = 200, n_cycles: int = 30,
+) -> ArcValidation:
+    """Run the ISO test and the arc test on the same ``n_robots`` drawn robots (paper
+    Sec. 5.4 used one real robot with a 4.23 kg load and 30 cycles)."""
+    robots = draw_robots(model, errors, n_robots, rng)
+    iso = combined_monte_carlo(model, iso_poses, errors, rng, point_names=iso_names,
+                               seed_q=iso_q, payload=payload, n_cycles=n_cycles, robots=robots)
+    arc = combined_monte_carlo(model, arc_poses, errors, rng, point_names=arc_names,
+                               seed_q=arc_q, payload=payload, n_cycles=n_cycles, robots=robots)
+    increase = 100.0 * (arc.AP_P.mean(axis=1) / iso.AP_P.mean(axis=1) - 1.0)
+    return ArcValidation(iso, arc, increase)

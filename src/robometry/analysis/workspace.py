@@ -1,0 +1,172 @@
+"""Workspace sensitivity maps (paper Sec. 5.3, Figs. 14–17, Tables 13–14).
+
+For N random configurations within the joint limits (2000 in the paper), the
+positioning accuracy AP_P that each single error would produce if that
+configuration were a test point: kinematic parameters off by their standard
+deviation, joint stiffnesses off by theirs (with the controller compensating by
+the nominal stiffness). Deterministic errors repeat every cycle, so AP_P is the
+ISO evaluator's value on two identical cycles. Large N is processed in chunks.
+
+:func:`map_patterns` then derives the paper's qualitative tables from the data:
+how each map depends on the distance from the base z axis, on the distance from
+the workspace centre, and on height — or that it is uniform.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from robometry.analysis.sensitivity import PAPER_PARAMETERS, joint_parallel_to_gravity
+from robometry.iso9283.pose import pose_accuracy
+from robometry.kinematics.fk import fk
+from robometry.robot.model import RobotModel
+from robometry.simulation.errors import ErrorModel
+from robometry.spatial import FloatArray
+from robometry.stiffness import Payload, compensated_command, deflected
+
+
+@dataclass(frozen=True)
+class WorkspaceMap:
+    """AP_P sensitivity at N configurations.
+
+    ``q`` (N, n) [rad], ``positions`` (N, 3) [m] of the measuring point;
+    ``sensitivity`` (N, P) [m] for ``parameters`` (kinematic names, then k1…kn);
+    NaN columns are structural zeros (a joint axis parallel to gravity) or
+    parameters without a given error.
+    """
+
+    q: FloatArray
+    positions: FloatArray
+    parameters: tuple[str, ...]
+    sensitivity: FloatArray
+
+
+def _ap(attained: FloatArray, command: FloatArray) -> FloatArray:
+    """AP_P [m] of a deterministic error: two identical cycles through the evaluator."""
+    cycles = np.broadcast_to(attained[..., None, :], (*attained.shape[:-1], 2, 3))
+    result: FloatArray = pose_accuracy(cycles, command).AP_P
+    return result
+
+
+def workspace_map(
+    model: RobotModel, errors: ErrorModel, rng: np.random.Generator, *, n_configs: int = 2000,
+    payload: Payload | None = None, parameters: tuple[str, ...] = PAPER_PARAMETERS,
+    chunk: int = 20_000, progress: Callable[[int, int], None] | None = None,
+) -> WorkspaceMap:
+    """Sensitivity maps of AP_P over ``n_configs`` random configurations.
+
+    ``progress(done, total)`` is called after each chunk (the CLI draws a bar).
+    """
+    n = model.n_joints
+    q = rng.uniform(model.q_min, model.q_max, size=(n_configs, n))
+    names = model.parameter_names
+    sigma = np.array([errors.kinematic.get(p, np.nan) for p in parameters])
+    kin = [j for j, s in enumerate(sigma) if np.isfinite(s)]
+    v0 = model.kinematic_vector()
+    V = np.repeat(v0[None], len(kin), axis=0)
+    for row, j in enumerate(kin):
+        V[row, names.index(parameters[j])] += sigma[j]
+    k_std = errors.stiffness_std
+    stiff = [] if k_std is None else [
+        i for i in range(n) if np.isfinite(k_std[i]) and np.isfinite(model.stiffness[i])
+        and not joint_parallel_to_gravity(model)[i]]
+    K = np.repeat(model.stiffness[None], len(stiff), axis=0)
+    for row, i in enumerate(stiff):
+        assert k_std is not None
+        K[row, i] += k_std[i]
+    out = np.full((n_configs, len(parameters) + n), np.nan)
+    positions = np.empty((n_configs, 3))
+    for start in range(0, n_configs, chunk):
+        sl = slice(start, min(start + chunk, n_configs))
+        qc = q[sl]
+        p_cmd = fk(model, qc)[:, :3, 3]
+        positions[sl] = p_cmd
+        if kin:
+            T = fk(model, np.broadcast_to(qc, (len(kin), *qc.shape)), kinematic_vectors=V)
+            out[sl, kin] = _ap(T[..., :3, 3], p_cmd).T
+        if stiff:
+            q_cmd = compensated_command(model, qc, payload)
+            VK = np.repeat(v0[None], len(stiff), axis=0)
+            q_att = deflected(model, np.broadcast_to(q_cmd, (len(stiff), *qc.shape)), payload,
+                              stiffness_nm_per_rad=K, kinematic_vectors=VK)
+            T = fk(model, q_att, kinematic_vectors=VK)
+            out[sl, [len(parameters) + i for i in stiff]] = _ap(T[..., :3, 3], p_cmd).T
+        if progress is not None:
+            progress(sl.stop, n_configs)
+    return WorkspaceMap(q, positions, (*parameters, *(f"k{i + 1}" for i in range(n))), out)
+
+
+@dataclass(frozen=True)
+class MapPattern:
+    """How one parameter's map varies over the workspace.
+
+    ``cv`` is its coefficient of variation; ``rho_*`` are Spearman rank correlations
+    with the distance from the base z axis, the distance from the workspace centre
+    (the point of the base z axis at shoulder height — the height of joint 2's
+    origin at q = 0 — around which a serial arm's workspace is roughly a sphere),
+    the height, and the distance from the mid height; ``pattern`` says it in words.
+    """
+
+    parameter: str
+    mean_m: float
+    cv: float
+    rho_axis: float
+    rho_centre: float
+    rho_height: float
+    rho_mid_height: float
+    pattern: str
+
+
+def _rank(x: FloatArray) -> FloatArray:
+    r = np.empty(len(x))
+    r[np.argsort(x, kind="stable")] = np.arange(len(x))
+    return r
+
+
+def _spearman(x: FloatArray, y: FloatArray) -> float:
+    rx, ry = _rank(x), _rank(y)
+    c = np.corrcoef(rx, ry)[0, 1]
+    return float(c) if np.isfinite(c) else 0.0
+
+
+def map_patterns(wmap: WorkspaceMap, model: RobotModel, *, uniform_cv: float = 0.05,
+                 strong: float = 0.5) -> list[MapPattern]:
+    """Per parameter: "uniform" when the coefficient of variation is below
+    ``uniform_cv``, else the feature with the strongest rank correlation (at least
+    ``strong``) named with its sign, else "no simple pattern" (paper Tables 13–14)."""
+    p = wmap.positions - model.base[:3]
+    axis = np.hypot(p[:, 0], p[:, 1])
+    shoulder = model.link_frames(np.zeros(model.n_joints))[min(2, model.n_joints), :3, 3]
+    centre_point = np.array([model.base[0], model.base[1], shoulder[2]])
+    centre = np.linalg.norm(wmap.positions - centre_point, axis=1)
+    height = wmap.positions[:, 2]
+    mid = np.abs(height - 0.5 * (height.min() + height.max()))
+    words = {
+        "axis": ("larger farther from the base z axis", "larger near the base z axis"),
+        "centre": ("larger farther from the workspace centre", "larger near the workspace centre"),
+        "height": ("larger higher up", "larger lower down"),
+        "mid": ("larger at the top and bottom of the workspace",
+                "larger at mid height, smaller at the top and bottom"),
+    }
+    out = []
+    for j, name in enumerate(wmap.parameters):
+        s = wmap.sensitivity[:, j]
+        if not np.all(np.isfinite(s)):
+            continue
+        mean = float(np.mean(s))
+        cv = float(np.std(s) / mean) if mean > 0 else 0.0
+        rho = {"axis": _spearman(s, axis), "centre": _spearman(s, centre),
+               "height": _spearman(s, height), "mid": _spearman(s, mid)}
+        best = max(rho, key=lambda key: abs(rho[key]))
+        if cv < uniform_cv:
+            pattern = "uniform (equal everywhere)"
+        elif abs(rho[best]) >= strong:
+            pattern = words[best][0 if rho[best] > 0 else 1]
+        else:
+            pattern = "no simple pattern"
+        out.append(MapPattern(name, mean, cv, rho["axis"], rho["centre"], rho["height"],
+                              rho["mid"], pattern))
+    return out

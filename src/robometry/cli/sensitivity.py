@@ -1,0 +1,167 @@
+"""``robometry sensitivity``: sensitivity matrices of the ISO pose tests (paper Tables 7–12)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from robometry.analysis.montecarlo import (
+    MonteCarloResult,
+    combined_monte_carlo,
+    monte_carlo_json,
+)
+from robometry.analysis.sensitivity import (
+    MRAD,
+    SensitivityResult,
+    sensitivity,
+    sensitivity_json,
+    sensitivity_rows,
+)
+from robometry.files import atomic_write_text
+from robometry.simulation.errors import TrackerNoise
+from robometry.spatial import MM, FloatArray
+from robometry.study.config import load_config
+from robometry.study.setup import StudySetup, setup_study
+
+console = Console()
+
+
+def _cell(v: float, scale: float, threshold: float) -> str:
+    if not np.isfinite(v):
+        return "/"
+    text = f"{v / scale:.3f}"
+    return text if v >= threshold else f"[dim]{text}*[/]"
+
+
+def matrix_table(title: str, values: FloatArray, r: SensitivityResult, names: tuple[str, ...],
+                 scale: float, unit: str, threshold: float) -> Table:
+    """A (points × parameters) matrix as a table with one row per parameter and one
+    column per test point (the paper's tables transposed, to fit a terminal)."""
+    t = Table(title=f"{title} [{unit}]")
+    t.add_column("parameter")
+    for p in r.points:
+        t.add_column(p, justify="right")
+    for j, n in enumerate(names):
+        t.add_row(n, *(_cell(values[i, j], scale, threshold) for i in range(len(r.points))))
+    return t
+
+
+def print_result(r: SensitivityResult, threshold_m: float, ori_threshold_rad: float) -> None:
+    """All sensitivity matrices as rich tables; undetectable cells dim with '*'."""
+    P = r.parameters
+    show = [("Positioning accuracy AP_P vs kinematic errors", r.positioning_accuracy, MM, "mm",
+             threshold_m)]
+    if r.positioning_repeatability is not None:
+        show.append(("Positioning repeatability RP_l (Monte Carlo mean)",
+                     r.positioning_repeatability.mean, MM, "mm", threshold_m))
+    for m, c in enumerate("abc"):
+        show.append((f"Orientation accuracy |AP_{c}|", r.orientation_accuracy[..., m], MRAD,
+                     "mrad", ori_threshold_rad))
+    if r.orientation_repeatability is not None:
+        for m, c in enumerate("abc"):
+            show.append((f"Orientation repeatability RP_{c} (Monte Carlo mean)",
+                         r.orientation_repeatability.mean[..., m], MRAD, "mrad",
+                         ori_threshold_rad))
+    for title, values, scale, unit, thr in show:
+        console.print(matrix_table(title, values, r, P, scale, unit, thr))
+    if r.stiffness_positioning_accuracy is not None and \
+            r.stiffness_orientation_accuracy is not None:
+        ks = tuple(f"k{i + 1}" for i in range(r.stiffness_positioning_accuracy.shape[1]))
+        console.print(matrix_table("Positioning accuracy AP_P vs joint-stiffness errors",
+                                   r.stiffness_positioning_accuracy, r, ks, MM, "mm",
+                                   threshold_m))
+        for m, c in enumerate("abc"):
+            console.print(matrix_table(f"Orientation accuracy |AP_{c}| vs joint-stiffness "
+                                       "errors", r.stiffness_orientation_accuracy[..., m], r,
+                                       ks, MRAD, "mrad", ori_threshold_rad))
+    console.print(f"'/' structural zero; [dim]dim*[/] below the detection threshold "
+                  f"({threshold_m / MM:g} mm, {ori_threshold_rad / MRAD:g} mrad)")
+
+
+def run_sensitivity(setup: StudySetup) -> SensitivityResult:
+    """The OAT sensitivity of a resolved study setup."""
+    cfg = setup.config
+    s = cfg.sensitivity
+    tracker = TrackerNoise(s.tracker_mpe_um * 1e-6, s.tracker_mpe_um_per_m * 1e-6,
+                           s.tracker_coverage_k) if s.tracker_noise else None
+    return sensitivity(
+        setup.model, setup.plan.poses, setup.errors, np.random.default_rng(cfg.seed),
+        point_names=setup.plan.names, seed_q=setup.plan.joints, payload=setup.payload,
+        n_cycles=s.cycles, repetitions=s.repetitions, tracker=tracker)
+
+
+def run_monte_carlo(setup: StudySetup) -> MonteCarloResult:
+    """All errors at once over the configured number of virtual robots."""
+    cfg = setup.config
+    return combined_monte_carlo(
+        setup.model, setup.plan.poses, setup.errors, np.random.default_rng(cfg.seed + 1),
+        point_names=setup.plan.names, seed_q=setup.plan.joints, payload=setup.payload,
+        n_robots=cfg.sensitivity.combined_robots, n_cycles=cfg.sensitivity.cycles,
+        threshold_m=cfg.sensitivity.threshold_mm * MM)
+
+
+def monte_carlo_table(mc: MonteCarloResult) -> Table:
+    """AP_P and RP_l distributions per point over the virtual robots."""
+    t = Table(title=f"All errors at once: {mc.n_robots} virtual robots (not in the paper) [mm]")
+    for h in ("point", "AP_P mean", "AP_P 5–95 %", "P(AP_P > thr)", "RP_l mean", "RP_l 5–95 %"):
+        t.add_column(h, justify="right")
+    for i, p in enumerate(mc.points):
+        t.add_row(p, f"{mc.AP_band.mean[i] / MM:.3f}",
+                  f"{mc.AP_band.p5[i] / MM:.3f}–{mc.AP_band.p95[i] / MM:.3f}",
+                  f"{mc.p_exceed_AP[i]:.0%}", f"{mc.RP_band.mean[i] / MM:.3f}",
+                  f"{mc.RP_band.p5[i] / MM:.3f}–{mc.RP_band.p95[i] / MM:.3f}")
+    return t
+
+
+def rows_csv(rows: list[dict[str, object]]) -> str:
+    """Tidy rows as CSV text."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
+    return buf.getvalue()
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``sensitivity`` to ``app``."""
+
+    @app.command("sensitivity")
+    def sensitivity_command(
+        config: Path = typer.Argument(..., help="Study configuration TOML."),
+        json_out: Path | None = typer.Option(None, "--json", help="Write the matrices as JSON."),
+        csv_dir: Path | None = typer.Option(None, "--csv-dir",
+                                            help="Write tidy CSV of every matrix here."),
+    ) -> None:
+        """Sensitivity of AP/RP to kinematic, repeatability and stiffness errors."""
+        cfg = load_config(config)
+        with console.status("planning the test points…"):
+            setup = setup_study(cfg)
+        with console.status("simulating the tests (one error at a time, Monte Carlo "
+                            f"repeatability × {cfg.sensitivity.repetitions})…"):
+            result = run_sensitivity(setup)
+        thr = cfg.sensitivity.threshold_mm * MM
+        othr = cfg.sensitivity.orientation_threshold_mrad * MRAD
+        print_result(result, thr, othr)
+        data = sensitivity_json(result, thr, othr)
+        if cfg.sensitivity.combined_robots:
+            with console.status(f"combined-error Monte Carlo over "
+                                f"{cfg.sensitivity.combined_robots} virtual robots…"):
+                mc = run_monte_carlo(setup)
+            console.print(monte_carlo_table(mc))
+            data["combined_monte_carlo"] = monte_carlo_json(mc)
+        data["robot"] = setup.model.name
+        data["seed"] = cfg.seed
+        if json_out is not None:
+            atomic_write_text(json_out, json.dumps(data, indent=1) + "\n")
+            console.print(f"wrote {json_out}")
+        if csv_dir is not None:
+            path = csv_dir / "sensitivity.csv"
+            atomic_write_text(path, rows_csv(sensitivity_rows(result, thr, othr)))
+            console.print(f"wrote {path}")

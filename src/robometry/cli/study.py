@@ -1,0 +1,67 @@
+"""``robometry study``: the main job — the paper's whole study for one robot, as a report."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from robometry.study.config import load_config
+from robometry.study.pipeline import STEPS, paper_config, run_study
+
+console = Console()
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``study`` to ``app``."""
+
+    @app.command("study")
+    def study_command(
+        robot: str | None = typer.Option(
+            None, "--robot", help="abb-irb1410 (default), ur5, kuka-kr240 or a robot file."),
+        config: Path | None = typer.Option(None, "--config", help="Study configuration TOML."),
+        out: Path = typer.Option(Path("robometry-study"), "--out", help="Report folder."),
+        seed: int | None = typer.Option(None, "--seed", help="Random seed (default 1)."),
+    ) -> None:
+        """Run the whole sensitivity study and write DIR/index.html with CSV and JSON."""
+        from robometry.report.html import write_report  # matplotlib/plotly load lazily
+
+        cfg = load_config(config) if config is not None else paper_config()
+        updates: dict[str, object] = {}
+        if robot is not None:
+            updates["robot"] = robot
+        if seed is not None:
+            updates["seed"] = seed
+        cfg = cfg.model_copy(update=updates)
+        start = time.perf_counter()
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                      TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                      console=console, transient=False) as bar:
+            task = bar.add_task(f"study of {cfg.robot}", total=len(STEPS) + 1)
+
+            def advance(step: str) -> None:
+                if bar.tasks[task].description != f"study of {cfg.robot}":
+                    bar.advance(task)
+                bar.update(task, description=f"{cfg.robot}: {step}")
+
+            result = run_study(cfg, progress=advance)
+            bar.advance(task)
+            bar.update(task, description=f"{cfg.robot}: report")
+            index = write_report(result, out)
+            bar.advance(task)
+            bar.update(task, description=f"{cfg.robot}: done")
+        console.print(f"wrote {index} (and tables/*.csv, study.json) in "
+                      f"{time.perf_counter() - start:.1f} s")
+        for line in _headlines(result):
+            console.print(f"  • {line}")
+
+
+def _headlines(result: object) -> list[str]:
+    from robometry.report.html import _summary, build_tables
+    from robometry.study.pipeline import StudyResult
+
+    assert isinstance(result, StudyResult)
+    return _summary(result, build_tables(result))

@@ -1,0 +1,403 @@
+"""The study report: one self-contained HTML page (works offline: figures embedded,
+plotly's JavaScript inline) plus CSV of every table and JSON of all results.
+
+The output folder is built next to its destination and swapped in at the end, so
+a reader sees either the previous report or the new one, never a half-written one.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import io
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import jinja2
+import numpy as np
+
+from robometry import __version__
+from robometry.analysis.montecarlo import monte_carlo_json
+from robometry.analysis.sensitivity import MRAD, sensitivity_json
+from robometry.analysis.workspace import map_patterns
+from robometry.report import figures
+from robometry.spatial import DEG, MM, FloatArray
+from robometry.study.pipeline import VALIDATION_LOAD_KG, StudyResult
+
+Cell = tuple[str, str, object]  # (text, css class, raw value for CSV)
+
+
+@dataclass(frozen=True)
+class ReportTable:
+    """A table shown on the page and written as CSV (raw values, no markup)."""
+
+    name: str
+    columns: list[str]
+    rows: list[list[Cell]] = field(default_factory=list)
+
+    def html(self) -> str:
+        head = "".join(f"<th class='{'name' if i == 0 else ''}'>{html.escape(c)}</th>"
+                       for i, c in enumerate(self.columns))
+        body = "".join(
+            "<tr>" + "".join(f"<td class='{cls}'>{text}</td>" for text, cls, _ in row) + "</tr>"
+            for row in self.rows)
+        return (f"<div class='tablewrap'><table><thead><tr>{head}</tr></thead>"
+                f"<tbody>{body}</tbody></table></div>")
+
+    def csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.columns)
+        for row in self.rows:
+            w.writerow(["" if raw is None else raw for _, _, raw in row])
+        return buf.getvalue()
+
+
+def _name(text: str) -> Cell:
+    return (html.escape(text), "name", text)
+
+
+def _value(v: float, scale: float, threshold: float, digits: int = 3,
+           band: tuple[float, float] | None = None) -> Cell:
+    if not np.isfinite(v):
+        return ("/", "struct", None)
+    text = f"{v / scale:.{digits}f}"
+    if band is not None:
+        text += f"<br><span class='key'>{band[0] / scale:.{digits}f}–{band[1] / scale:.{digits}f}</span>"
+    return (text, "" if v >= threshold else "undet", round(v / scale, 9))
+
+
+def _plain(v: float, fmt: str = "{:.3f}") -> Cell:
+    text = fmt.format(v)
+    if text.startswith("-") and not any(ch in "123456789" for ch in text):
+        text = text[1:]  # "-0.00" from rounding a tiny negative number
+    return (text, "", v)
+
+
+def _matrix(name: str, values: FloatArray, points: tuple[str, ...], params: tuple[str, ...],
+            scale: float, threshold: float, band: tuple[FloatArray, FloatArray] | None = None
+            ) -> ReportTable:
+    t = ReportTable(name, ["point", *params])
+    for i, p in enumerate(points):
+        t.rows.append([_name(p), *(_value(values[i, j], scale, threshold, band=None if band is None
+                                          else (band[0][i, j], band[1][i, j]))
+                                   for j in range(len(params)))])
+    return t
+
+
+def _components(name: str, values: FloatArray, points: tuple[str, ...],
+                params: tuple[str, ...], scale: float, threshold: float) -> ReportTable:
+    """(points, params, 3) → rows per (point, component) for a, b, c."""
+    t = ReportTable(name, ["point", "angle", *params])
+    for i, p in enumerate(points):
+        for m, c in enumerate("abc"):
+            t.rows.append([_name(p), _name(c), *(_value(values[i, j, m], scale, threshold)
+                                                 for j in range(len(params)))])
+    return t
+
+
+def build_tables(r: StudyResult) -> dict[str, ReportTable]:
+    """Every table of the report."""
+    cfg = r.setup.config
+    thr = cfg.sensitivity.threshold_mm * MM
+    othr = cfg.sensitivity.orientation_threshold_mrad * MRAD
+    s = r.sensitivity
+    P = s.parameters
+    t: dict[str, ReportTable] = {}
+
+    plan = ReportTable("plan", ["pose", "x [mm]", "y [mm]", "z [mm]", "a [deg]", "b [deg]",
+                                "c [deg]", *(f"q{i + 1} [deg]" for i in range(r.setup.model.n_joints))])
+    for p in (r.setup.plan, r.arc, r.designed):
+        v = p.xyzabc()
+        for k, name in enumerate(p.names):
+            plan.rows.append([_name(name), *(_plain(x, "{:.2f}") for x in v[k, :3] / MM),
+                              *(_plain(x, "{:.2f}") for x in v[k, 3:] / DEG),
+                              *(_plain(x, "{:.2f}") for x in p.joints[k] / DEG)])
+    t["plan"] = plan
+    t["positioning_accuracy"] = _matrix("positioning_accuracy", s.positioning_accuracy,
+                                        s.points, P, MM, thr)
+    t["orientation_accuracy"] = _components("orientation_accuracy", s.orientation_accuracy,
+                                            s.points, P, MRAD, othr)
+    theta = tuple(p for p in P if p.startswith("theta"))
+    cols = [P.index(p) for p in theta]
+    if s.positioning_repeatability is not None and s.orientation_repeatability is not None:
+        pr, orr = s.positioning_repeatability, s.orientation_repeatability
+        t["positioning_repeatability"] = _matrix(
+            "positioning_repeatability", pr.mean[:, cols], s.points, theta, MM, thr,
+            (pr.p5[:, cols], pr.p95[:, cols]))
+        t["orientation_repeatability"] = _components(
+            "orientation_repeatability", orr.mean[:, cols], s.points, theta, MRAD, othr)
+    if s.stiffness_positioning_accuracy is not None and \
+            s.stiffness_orientation_accuracy is not None:
+        ks = tuple(f"k{i + 1}" for i in range(s.stiffness_positioning_accuracy.shape[1]))
+        t["stiffness_positioning"] = _matrix("stiffness_positioning_accuracy",
+                                             s.stiffness_positioning_accuracy, s.points, ks, MM,
+                                             thr)
+        t["stiffness_orientation"] = _components("stiffness_orientation_accuracy",
+                                                 s.stiffness_orientation_accuracy, s.points, ks,
+                                                 MRAD, othr)
+    if r.monte_carlo is not None:
+        mc = r.monte_carlo
+        m = ReportTable("combined_monte_carlo", ["point", "AP_P mean [mm]", "AP_P 5 % [mm]",
+                                                 "AP_P 95 % [mm]", "P(AP_P > threshold)",
+                                                 "RP_l mean [mm]", "RP_l 5 % [mm]",
+                                                 "RP_l 95 % [mm]"])
+        for i, p in enumerate(mc.points):
+            m.rows.append([_name(p), _plain(mc.AP_band.mean[i] / MM), _plain(mc.AP_band.p5[i] / MM),
+                           _plain(mc.AP_band.p95[i] / MM), _plain(mc.p_exceed_AP[i], "{:.1%}"),
+                           _plain(mc.RP_band.mean[i] / MM), _plain(mc.RP_band.p5[i] / MM),
+                           _plain(mc.RP_band.p95[i] / MM)])
+        t["montecarlo"] = m
+    pat = ReportTable("map_patterns", ["parameter", "mean [mm]", "coefficient of variation",
+                                       "ρ distance from z axis", "ρ distance from centre",
+                                       "ρ height", "ρ distance from mid height", "pattern"])
+    for pt in r.patterns:
+        pat.rows.append([_name(pt.parameter), _plain(pt.mean_m / MM, "{:.4f}"),
+                         _plain(pt.cv, "{:.2f}"), _plain(pt.rho_axis, "{:+.2f}"),
+                         _plain(pt.rho_centre, "{:+.2f}"), _plain(pt.rho_height, "{:+.2f}"),
+                         _plain(pt.rho_mid_height, "{:+.2f}"), _name(pt.pattern)])
+    t["patterns"] = pat
+    c = r.comparison
+    comp = ReportTable("point_set_comparison", ["point set", "parameters detected",
+                                                "worst detectability ratio",
+                                                *(f"{p} [mm]" for p in c.parameters)])
+    for i, name in enumerate(c.names):
+        comp.rows.append([_name(name), _plain(c.detected[i], "{:.0f}"),
+                          _plain(c.worst_ratio[i], "{:.2f}"),
+                          *(_value(c.best_sensitivity[i, j], MM, thr)
+                            for j in range(len(c.parameters)))])
+    t["comparison"] = comp
+    des = ReportTable("designed_points", ["point", "worst ratio after adding it"])
+    for k, name in enumerate(r.designed.names):
+        des.rows.append([_name(name), _plain(r.design.worst_ratio[k], "{:.2f}")])
+    t["designed"] = des
+    if r.validation is not None:
+        v = r.validation
+        val = ReportTable("validation", ["point", "AP_P of the first drawn robot [mm]",
+                                         "AP_P mean over the robots [mm]"])
+        for mcr in (v.iso, v.arc):
+            for i, p in enumerate(mcr.points):
+                val.rows.append([_name(p), _plain(mcr.AP_P[0, i] / MM),
+                                 _plain(mcr.AP_band.mean[i] / MM)])
+        t["validation"] = val
+    sett = ReportTable("settings", ["setting", "value"])
+    for key, value in _flat(cfg.model_dump()).items():
+        sett.rows.append([_name(key), _name(str(value))])
+    sett.rows.append([_name("robot.tool (measuring point) [mm]"),
+                      _name(str(np.round(r.setup.model.tool[:3] / MM, 3).tolist()))])
+    sett.rows.append([_name("load"), _name(f"{r.setup.payload.mass_kg:g} kg at "
+                                           f"{np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm")])
+    t["settings"] = sett
+    src = ReportTable("sources", ["what", "source"])
+    for group, text in r.setup.model.sources.items():
+        flag = " (estimate)" if group in r.setup.model.estimates else ""
+        src.rows.append([_name(f"robot {group}"), _name(text + flag)])
+    for group, text in r.setup.errors.sources.items():
+        src.rows.append([_name(f"errors: {group}"), _name(text)])
+    src.rows.append([_name("detection threshold"),
+                     _name("0.02 mm: the paper's threshold (Sec. 5.1, a laser tracker's MPE)"
+                           if cfg.sensitivity.threshold_mm == 0.02 else "configured")])
+    t["sources"] = src
+    return t
+
+
+def _flat(d: dict[str, object], prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _interactive_map(r: StudyResult) -> str:
+    """One plotly 3-D scatter with a menu over the parameters (plotly.js inline)."""
+    import plotly.graph_objects as go
+
+    w = r.workspace
+    p = w.positions / MM
+    usable = [j for j, name in enumerate(w.parameters) if np.all(np.isfinite(w.sensitivity[:, j]))]
+    first = usable[0]
+    fig = go.Figure(go.Scatter3d(
+        x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers",
+        marker={"size": 2.5, "color": w.sensitivity[:, first] / MM, "colorscale": "Viridis",
+                "colorbar": {"title": "mm"}},
+        hovertemplate="x %{x:.0f}  y %{y:.0f}  z %{z:.0f} mm<br>AP_P %{marker.color:.4f} mm"))
+    buttons = [{"label": w.parameters[j], "method": "restyle",
+                "args": [{"marker.color": [w.sensitivity[:, j] / MM]}]} for j in usable]
+    fig.update_layout(
+        updatemenus=[{"buttons": buttons, "x": 0.0, "y": 1.08, "xanchor": "left"}],
+        scene={"xaxis_title": "x [mm]", "yaxis_title": "y [mm]", "zaxis_title": "z [mm]",
+               "aspectmode": "data"},
+        height=620, margin={"l": 0, "r": 0, "t": 40, "b": 0},
+        title="AP_P sensitivity over the workspace")
+    html_text: str = fig.to_html(full_html=False, include_plotlyjs=True, div_id="map3d")
+    return html_text
+
+
+def study_json(r: StudyResult) -> dict[str, object]:
+    """All results as JSON-ready data (mm, mrad)."""
+    cfg = r.setup.config
+    thr = cfg.sensitivity.threshold_mm * MM
+    othr = cfg.sensitivity.orientation_threshold_mrad * MRAD
+    out: dict[str, object] = {
+        "robometry": __version__, "robot": r.setup.model.name, "seed": cfg.seed,
+        "config": cfg.model_dump(),
+        "plan": {p.names[k]: {"x_mm": float(x[0] / MM), "y_mm": float(x[1] / MM),
+                              "z_mm": float(x[2] / MM)}
+                 for p in (r.setup.plan, r.arc, r.designed)
+                 for k, x in enumerate(p.poses[:, :3, 3])},
+        "sensitivity": sensitivity_json(r.sensitivity, thr, othr),
+        "map_patterns": [{"parameter": p.parameter, "mean_mm": p.mean_m / MM, "cv": p.cv,
+                          "rho_axis": p.rho_axis, "rho_centre": p.rho_centre,
+                          "rho_height": p.rho_height, "rho_mid_height": p.rho_mid_height,
+                          "pattern": p.pattern} for p in r.patterns],
+        "design": {"points": list(r.designed.names),
+                   "worst_ratio": r.design.worst_ratio.tolist(),
+                   "comparison": {n: {"detected": float(r.comparison.detected[i]),
+                                      "worst_ratio": float(r.comparison.worst_ratio[i])}
+                                  for i, n in enumerate(r.comparison.names)},
+                   "excluded_undetectable_everywhere": list(r.comparison.excluded)},
+    }
+    if r.monte_carlo is not None:
+        out["combined_monte_carlo"] = monte_carlo_json(r.monte_carlo)
+    if r.validation is not None:
+        inc = r.validation.increase_percent
+        out["validation"] = {"load_kg": VALIDATION_LOAD_KG, "robots": len(inc),
+                             "mean_increase_percent": float(np.mean(inc)),
+                             "increase_percent_p5_p50_p95": np.percentile(inc, [5, 50, 95]).tolist(),
+                             "share_of_robots_with_increase": float(np.mean(inc > 0))}
+    return out
+
+
+def _summary(r: StudyResult, tables: dict[str, ReportTable]) -> list[str]:
+    s = r.sensitivity
+    thr = r.setup.config.sensitivity.threshold_mm * MM
+    lines = []
+    low = [p for j, p in enumerate(s.parameters) if np.all(s.positioning_accuracy[:, j] < thr)]
+    lines.append(f"Positioning accuracy at the {len(s.points)} test points cannot detect "
+                 f"{len(low)} of {len(s.parameters)} kinematic errors: "
+                 f"{', '.join(low) if low else 'none'} (below {thr / MM:g} mm everywhere).")
+    lines.append("Positioning repeatability responds only to joint-angle errors: d, a and alpha "
+                 "are structural zeros, as the paper finds (Table 8).")
+    if s.stiffness_positioning_accuracy is not None:
+        best = np.max(np.nan_to_num(s.stiffness_positioning_accuracy, nan=-1.0), axis=0)
+        order = [f"k{i + 1}" for i in np.argsort(-best)[:2]]
+        lines.append(f"Stiffness errors that the accuracy test reveals best: {', '.join(order)}.")
+    if r.validation is not None:
+        inc = r.validation.increase_percent
+        lines.append(f"On {len(inc)} simulated robots the 7-point arc reports a mean AP_P "
+                     f"{np.mean(inc):+.1f} % relative to the ISO points (median {np.median(inc):+.1f} %, "
+                     f"larger for {np.mean(inc > 0):.0%} of the robots); the paper measured "
+                     "+37.4 % on its ABB IRB 1410.")
+    return lines
+
+
+def write_report(r: StudyResult, out_dir: str | Path) -> Path:
+    """Write index.html, tables/*.csv and study.json into ``out_dir`` (replaced whole)."""
+    target = Path(out_dir)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    cfg = r.setup.config
+    thr = cfg.sensitivity.threshold_mm
+    tables = build_tables(r)
+    s = r.sensitivity
+    w = r.workspace
+    show = [n for n in ("theta1", "theta2", "k2", "k3") if n in w.parameters and
+            np.all(np.isfinite(w.sensitivity[:, w.parameters.index(n)]))]
+    figs = {
+        "plan": figures.figure_png_base64(figures.plan_figure(
+            r.setup.model, r.setup.plan, r.setup.cube,
+            None if r.setup.cube is None else r.setup.cube.plane_corners_m(cfg.plan.plane))),
+        "kinematic": figures.figure_png_base64(figures.sensitivity_heatmap(
+            s.positioning_accuracy / MM, s.points, s.parameters, thr,
+            "Positioning accuracy AP_P vs kinematic errors [mm]")),
+        "maps": figures.figure_png_base64(figures.workspace_maps_figure(
+            w.positions, {n: w.sensitivity[:, w.parameters.index(n)] / MM for n in show})),
+        "montecarlo": None if r.monte_carlo is None else figures.figure_png_base64(
+            figures.histogram({p: r.monte_carlo.AP_P[:, i] / MM
+                               for i, p in enumerate(r.monte_carlo.points)},
+                              "AP_P [mm]", "AP_P of the test points over the virtual robots")),
+        "validation": None if r.validation is None else figures.figure_png_base64(
+            figures.histogram({"arc vs ISO": r.validation.increase_percent},
+                              "increase of the mean AP_P [%]",
+                              "How much more the arc reveals, robot by robot", 37.4,
+                              "paper: +37.4 % (one real ABB IRB 1410)")),
+    }
+    agreement = np.nanmax(np.abs(s.positioning_accuracy_first_order - s.positioning_accuracy))
+    files = ["study.json", *(f"tables/{t.name}.csv" for t in tables.values())]
+    mc = r.monte_carlo
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(resources.files("robometry.report") / "templates")),
+        autoescape=jinja2.select_autoescape(["html", "j2"]))
+    page = env.get_template("index.html.j2").render(
+        robot=r.setup.model.name, description=r.setup.model.description, seed=cfg.seed,
+        version=__version__, threshold_mm=thr,
+        orientation_threshold_mrad=cfg.sensitivity.orientation_threshold_mrad,
+        summary=_summary(r, tables), tables={k: v.html() for k, v in tables.items()},
+        figures=figs, first_order_agreement=f"{agreement / MM:.1e} mm",
+        repetitions=cfg.sensitivity.repetitions, cycles=cfg.sensitivity.cycles,
+        load=f"{r.setup.payload.mass_kg:g} kg at {np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm "
+             "in the flange frame",
+        plan_note=_plan_note(r),
+        mc_note="No errors given." if mc is None else
+        f"{mc.n_robots} virtual robots, every kinematic parameter, joint stiffness and joint "
+        "repeatability error drawn at once from its distribution; the controller keeps the "
+        "nominal model. The probability column is the share of robots whose test reports more "
+        f"than {thr:g} mm.",
+        map_note=f"{len(w.q)} random configurations within the joint limits (paper: 2000); at "
+        "each, the AP_P one error alone would cause. Patterns: Spearman rank correlation ρ of "
+        "the map with each geometric feature; 'uniform' when the coefficient of variation is "
+        "below 5 %. The workspace centre is the base axis at shoulder height.",
+        design_note=f"Seven points at 30° steps on a 180° arc above the cube, high and far "
+        f"(paper Sec. 5.4), and {len(r.designed.names)} points chosen from the map's "
+        "configurations to maximise the worst detectability ratio (best AP_P over the set / "
+        "threshold) over the parameters that some point can detect. Left out as undetectable "
+        f"anywhere: {', '.join(r.comparison.excluded) or 'none'}.",
+        validation_note="No errors given." if r.validation is None else
+        f"{len(r.validation.increase_percent)} robots drawn from the error distributions, each "
+        f"tested at the ISO points and at the arc ({cfg.sensitivity.cycles} cycles, "
+        f"{VALIDATION_LOAD_KG} kg load as in the paper).",
+        interactive_map=_interactive_map(r), files=files,
+    )
+    tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))
+    try:
+        (tmp / "tables").mkdir()
+        (tmp / "index.html").write_text(page, encoding="utf-8")
+        (tmp / "study.json").write_text(json.dumps(study_json(r), indent=1) + "\n",
+                                        encoding="utf-8")
+        for t in tables.values():
+            (tmp / "tables" / f"{t.name}.csv").write_text(t.csv(), encoding="utf-8")
+        os.chmod(tmp, 0o755)
+        old = None
+        if target.exists():
+            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            os.replace(target, old)
+        os.replace(tmp, target)
+        if old is not None:
+            shutil.rmtree(old)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return target / "index.html"
+
+
+def _plan_note(r: StudyResult) -> str:
+    c = r.setup.cube
+    kind = r.setup.plan.settings.get("kind", "")
+    if c is not None:
+        return (f"ISO 9283 cube: centre {np.round(c.center_m / MM, 1).tolist()} mm, edge "
+                f"{c.edge_m / MM:.1f} mm, plane {r.setup.config.plan.plane} (the standard's "
+                "corner naming is unverified); P2–P5 at "
+                f"{r.setup.config.plan.fraction:.0%} of the diagonal from the corners. Then the "
+                "arc M1–M7 and the designed points D1–Dk. Joint solutions on one IK branch.")
+    return f"Test points given in the configuration ({kind}); then the arc and the designed points."
+
+
+__all__ = ["ReportTable", "build_tables", "map_patterns", "study_json", "write_report"]

@@ -1,0 +1,1 @@
+"""Simulation: error models, the virtual robot and the virtual laser tracker."""

@@ -1,0 +1,205 @@
+"""Error models of a robot (DESIGN.md, "Behaviour the paper fixes"; paper Sec. 4.3).
+
+* kinematic parameter errors — one standard deviation per named parameter
+  (``theta1`` … ``tool.rz``), by default each robot's identified values;
+* joint repeatability — per-cycle random joint errors drawn from N(mean, std) per joint;
+* joint-stiffness errors — one standard deviation per joint stiffness;
+* laser-tracker noise — an MPE of ±(A + B·distance) with a coverage factor.
+
+Error tables are TOML files (``format = "robometry-errors/1"``) with stated units, as
+shipped in ``simulation/data`` and written by calibration. Inside: SI units.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+from robometry.errors import InputError
+from robometry.files import atomic_write_text
+from robometry.robot.model import ANGULAR_PARAMETERS, RobotModel
+from robometry.spatial import MM, FloatArray
+
+FORMAT = "robometry-errors/1"
+MRAD = 1e-3
+_LENGTH = {"mm": MM, "m": 1.0}
+_ANGLE = {"mrad": MRAD, "rad": 1.0, "deg": np.pi / 180.0}
+
+
+@dataclass(frozen=True)
+class JointRepeatability:
+    """Per-cycle joint errors ε ~ N(mean, std) per joint [rad] (paper Table 4)."""
+
+    mean_rad: FloatArray
+    std_rad: FloatArray
+
+    def sample(self, rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
+        """Joint errors of shape (*shape, n) [rad]."""
+        return rng.normal(self.mean_rad, self.std_rad, size=(*shape, len(self.std_rad)))
+
+
+@dataclass(frozen=True)
+class TrackerNoise:
+    """A laser tracker's 3-D point error: maximum permissible error
+    ±(``mpe_constant_m`` + ``mpe_per_metre`` × distance), read as an expanded
+    uncertainty with coverage factor ``coverage_k``; the simulated error is isotropic
+    Gaussian with per-axis σ = MPE / (k √3), so its RMS length is MPE / k.
+    Defaults: Leica AT4xx/AT9xx class, ±(15 µm + 6 µm/m), k = 2."""
+
+    mpe_constant_m: float = 15e-6
+    mpe_per_metre: float = 6e-6
+    coverage_k: float = 2.0
+    position_m: FloatArray = field(default_factory=lambda: np.array([2.0, 0.0, 0.5]))
+
+    def sample(self, rng: np.random.Generator, points_m: FloatArray) -> FloatArray:
+        """Noisy copies of points (..., 3) [m] measured from ``position_m``."""
+        distance = np.linalg.norm(points_m - self.position_m, axis=-1, keepdims=True)
+        sigma = (self.mpe_constant_m + self.mpe_per_metre * distance) / (
+            self.coverage_k * math.sqrt(3.0))
+        noisy: FloatArray = points_m + sigma * rng.standard_normal(points_m.shape)
+        return noisy
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """The error inputs of a sensitivity study for one robot.
+
+    ``kinematic``: standard deviation of each named kinematic parameter (SI);
+    ``repeatability``: joint repeatability or None; ``stiffness_std``: per-joint
+    stiffness standard deviation [N·m/rad] (NaN where unknown) or None;
+    ``sources``: where each group comes from.
+    """
+
+    robot: str
+    kinematic: dict[str, float] = field(default_factory=dict)
+    repeatability: JointRepeatability | None = None
+    stiffness_std: FloatArray | None = None
+    sources: dict[str, str] = field(default_factory=dict)
+
+
+def builtin_error_models() -> list[str]:
+    """Robots with built-in error data (the paper's)."""
+    data = resources.files("robometry.simulation") / "data"
+    return sorted(p.name[:-5] for p in data.iterdir() if p.name.endswith(".toml"))
+
+
+def _builtin_path(robot: str) -> Path:
+    return Path(str(resources.files("robometry.simulation") / "data" / f"{robot}.toml"))
+
+
+def load_errors(source: str | Path, model: RobotModel) -> ErrorModel:
+    """Error inputs for ``model``: ``"paper"`` (the built-in data of this robot, paper
+    Tables 3–5 for the ABB IRB 1410) or a path to an error TOML file."""
+    if str(source) == "paper":
+        if model.name not in builtin_error_models():
+            raise InputError(
+                f"no built-in ('paper') error data for robot '{model.name}' (available: "
+                f"{', '.join(builtin_error_models())}); give an error table file, e.g. one "
+                "written by `robometry calibrate --errors-out`")
+        path = _builtin_path(model.name)
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise InputError(f"error table '{source}' does not exist; give 'paper' or a file")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    return parse_errors(doc, model, path)
+
+
+def parse_errors(doc: dict[str, Any], model: RobotModel, path: Path) -> ErrorModel:
+    """Validate an error document against ``model`` and convert it to SI units."""
+    problems: list[str] = []
+
+    def bad(where: str, what: str) -> None:
+        problems.append(f"{path}: {where}: {what}")
+
+    if doc.get("format") != FORMAT:
+        bad("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
+    units = doc.get("units", {})
+    L = _LENGTH.get(units.get("length", ""), math.nan)
+    A = _ANGLE.get(units.get("angle", ""), math.nan)
+    if not math.isfinite(L):
+        bad("units.length", f"state it as one of {', '.join(_LENGTH)}")
+    if not math.isfinite(A):
+        bad("units.angle", f"state it as one of {', '.join(_ANGLE)}")
+    n = model.n_joints
+    kinematic: dict[str, float] = {}
+    for name, value in doc.get("kinematic", {}).items():
+        if name not in model.parameter_names:
+            bad(f"kinematic.{name}", "not a parameter of this robot; known: "
+                f"{', '.join(model.parameter_names)}")
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not \
+                math.isfinite(value) or value < 0:
+            bad(f"kinematic.{name}", f"must be a standard deviation ≥ 0, got {value!r}")
+            continue
+        base = name.split(".")[-1].rstrip("0123456789")
+        kinematic[name] = float(value) * (A if base in ANGULAR_PARAMETERS else L)
+
+    def vector(table: dict[str, Any], key: str, where: str, allow_nan: bool) -> FloatArray:
+        v = table.get(key)
+        arr = np.array(v, dtype=np.float64) if isinstance(v, list) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in v) else None
+        if arr is None or arr.shape != (n,):
+            bad(f"{where}.{key}", f"must be a list of {n} numbers, got {v!r}")
+            return np.full(n, np.nan)
+        if np.any(arr[np.isfinite(arr)] < 0) or (not allow_nan and not np.all(np.isfinite(arr))):
+            bad(f"{where}.{key}", f"values must be finite and ≥ 0, got {v!r}")
+        return arr
+
+    rep = None
+    if "repeatability" in doc:
+        t = doc["repeatability"]
+        rep = JointRepeatability(vector(t, "mean", "repeatability", False) * A
+                                 if "mean" in t else np.zeros(n),
+                                 vector(t, "std", "repeatability", False) * A)
+    k_std = None
+    if "stiffness" in doc:
+        t = doc["stiffness"]
+        if "relative" in t:
+            rel = t["relative"]
+            if not isinstance(rel, int | float) or not 0 < rel < 1:
+                bad("stiffness.relative", f"must be a fraction in (0, 1), got {rel!r}")
+                rel = math.nan
+            k_std = model.stiffness * float(rel)
+        else:
+            k_std = vector(t, "std", "stiffness", True)
+    if doc.get("robot") not in (None, model.name):
+        bad("robot", f"table is for '{doc['robot']}', not '{model.name}'")
+    if problems:
+        raise InputError("\n".join(problems))
+    return ErrorModel(model.name, kinematic, rep, k_std, dict(doc.get("sources", {})))
+
+
+def error_document(errors: ErrorModel, model: RobotModel) -> dict[str, Any]:
+    """The TOML document of ``errors`` in mm and mrad (inverse of :func:`parse_errors`)."""
+    doc: dict[str, Any] = {"format": FORMAT, "robot": errors.robot,
+                           "units": {"length": "mm", "angle": "mrad",
+                                     "stiffness": "N*m/rad"},
+                           "sources": dict(errors.sources)}
+    kin = {}
+    for name, value in errors.kinematic.items():
+        base = name.split(".")[-1].rstrip("0123456789")
+        kin[name] = value / (MRAD if base in ANGULAR_PARAMETERS else MM)
+    if kin:
+        doc["kinematic"] = kin
+    if errors.repeatability is not None:
+        doc["repeatability"] = {"mean": (errors.repeatability.mean_rad / MRAD).tolist(),
+                                "std": (errors.repeatability.std_rad / MRAD).tolist()}
+    if errors.stiffness_std is not None:
+        doc["stiffness"] = {"std": errors.stiffness_std.tolist()}
+    return doc
+
+
+def save_errors(errors: ErrorModel, model: RobotModel, path: str | Path) -> None:
+    """Write an error table (mm, mrad) atomically."""
+    atomic_write_text(path, tomli_w.dumps(error_document(errors, model)))

@@ -1,0 +1,1 @@
+"""Study configuration (validated TOML) and the study pipeline."""

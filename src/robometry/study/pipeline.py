@@ -1,0 +1,149 @@
+"""The whole study (the main job): sensitivity matrices, combined Monte Carlo,
+workspace maps and their patterns, test-point design and the arc validation —
+the paper's Secs. 4–5 for any robot, from one validated configuration.
+
+The API is quiet; ``progress(step_name)`` is called before each step so that the
+CLI can draw its bar. The same configuration and seed give identical numbers:
+every step draws from its own generator spawned from the seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from robometry.analysis.design import (
+    DesignedPoints,
+    PointSetComparison,
+    compare_point_sets,
+    greedy_detectability,
+    undetectable_everywhere,
+)
+from robometry.analysis.montecarlo import (
+    ArcValidation,
+    MonteCarloResult,
+    combined_monte_carlo,
+    validate_arc,
+)
+from robometry.analysis.sensitivity import SensitivityResult, sensitivity
+from robometry.analysis.workspace import MapPattern, WorkspaceMap, map_patterns, workspace_map
+from robometry.iso9283.geometry import Cube
+from robometry.iso9283.plan import TestPlan, plan_arc
+from robometry.simulation.errors import TrackerNoise
+from robometry.spatial import MM
+from robometry.stiffness import Payload
+from robometry.study.config import StudyConfig
+from robometry.study.setup import StudySetup, setup_study
+
+STEPS = ("plan", "sensitivity", "monte carlo", "workspace map", "design", "validation")
+VALIDATION_LOAD_KG = 4.23
+"""Test load of the paper's arc experiment (Sec. 5.4)."""
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """Everything the report shows, in SI units."""
+
+    setup: StudySetup
+    arc: TestPlan
+    designed: TestPlan
+    sensitivity: SensitivityResult
+    monte_carlo: MonteCarloResult | None
+    workspace: WorkspaceMap
+    patterns: list[MapPattern]
+    design: DesignedPoints
+    comparison: PointSetComparison
+    validation: ArcValidation | None
+
+
+def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -> StudyResult:
+    """Run every step of the study configured by ``cfg``."""
+    def step(name: str) -> None:
+        if progress is not None:
+            progress(name)
+
+    seeds = np.random.SeedSequence(cfg.seed).spawn(len(STEPS))
+    rng = {name: np.random.default_rng(s) for name, s in zip(STEPS, seeds, strict=True)}
+    s = cfg.sensitivity
+    tracker = TrackerNoise(s.tracker_mpe_um * 1e-6, s.tracker_mpe_um_per_m * 1e-6,
+                           s.tracker_coverage_k) if s.tracker_noise else None
+    threshold = s.threshold_mm * MM
+
+    step("plan")
+    setup = setup_study(cfg)
+    model, plan, errors, load = setup.model, setup.plan, setup.errors, setup.payload
+    arc = plan_arc(model, setup.cube) if setup.cube is not None else plan_arc(
+        model, _cube_around(plan))
+
+    step("sensitivity")
+    sens = sensitivity(model, plan.poses, errors, rng["sensitivity"], point_names=plan.names,
+                       seed_q=plan.joints, payload=load, n_cycles=s.cycles,
+                       repetitions=s.repetitions, tracker=tracker)
+
+    step("monte carlo")
+    mc = None
+    if s.combined_robots:
+        mc = combined_monte_carlo(model, plan.poses, errors, rng["monte carlo"],
+                                  point_names=plan.names, seed_q=plan.joints, payload=load,
+                                  n_robots=s.combined_robots, n_cycles=s.cycles,
+                                  threshold_m=threshold)
+
+    step("workspace map")
+    wmap = workspace_map(model, errors, rng["workspace map"], n_configs=cfg.study.map_configs,
+                         payload=load)
+    patterns = map_patterns(wmap, model)
+
+    step("design")
+    design = greedy_detectability(wmap, cfg.study.design_points, threshold)
+    designed = TestPlan(model.name, tuple(f"D{i + 1}" for i in range(len(design.indices))),
+                        model.fk(design.q), design.q, "as designed", model.tool.copy(),
+                        {"kind": "designed", "criterion": "greedy max-min detectability"})
+    accuracy_only = replace(errors, repeatability=None)
+    sets = [plan, arc, designed]
+    mats = []
+    for p in sets:
+        r = sens if p is plan else sensitivity(model, p.poses, accuracy_only,
+                                               rng["design"], point_names=p.names,
+                                               seed_q=p.joints, payload=load,
+                                               n_cycles=s.cycles, tracker=tracker)
+        k_mat = r.stiffness_positioning_accuracy
+        mats.append(r.positioning_accuracy if k_mat is None else
+                    np.concatenate([r.positioning_accuracy, k_mat], axis=1))
+    n = model.n_joints
+    params = (*sens.parameters, *(f"k{i + 1}" for i in range(n))) if \
+        sens.stiffness_positioning_accuracy is not None else sens.parameters
+    ordered = sorted(plan.names)
+    set_names = (f"test plan {ordered[0]}-{ordered[-1]}", "arc M1-M7",
+                 f"designed D1-D{len(designed.names)}")
+    comparison = compare_point_sets(set_names, mats, params, threshold,
+                                    undetectable_everywhere(wmap, threshold))
+
+    step("validation")
+    validation = None
+    if errors.kinematic or errors.stiffness_std is not None:
+        vload = Payload(VALIDATION_LOAD_KG, load.cg_m)
+        validation = validate_arc(model, errors, rng["validation"], iso_poses=plan.poses,
+                                  iso_names=plan.names, iso_q=plan.joints, arc_poses=arc.poses,
+                                  arc_names=arc.names, arc_q=arc.joints, payload=vload,
+                                  n_robots=cfg.study.validation_robots, n_cycles=s.cycles)
+    return StudyResult(setup, arc, designed, sens, mc, wmap, patterns, design, comparison,
+                       validation)
+
+
+def _cube_around(plan: TestPlan) -> Cube:
+    """A nominal cube enclosing user-given test points (for placing the arc above them)."""
+    p = plan.poses[:, :3, 3]
+    edge = max(float(np.max(p.max(axis=0) - p.min(axis=0))), 0.05)
+    return Cube(0.5 * (p.max(axis=0) + p.min(axis=0)), edge)
+
+
+def paper_config(robot: str = "abb-irb1410", seed: int = 1) -> StudyConfig:
+    """The paper's test setting for any robot: measuring point 120 mm along the flange
+    axis, the rated load with its CG 60 mm axial and 30 mm radial (ISO 9283 Annex A
+    category of a 5 kg robot, paper Sec. 5), the paper's error data ("paper")."""
+    from robometry.study.config import LoadConfig, PlanConfig
+
+    return StudyConfig(robot=robot, seed=seed, plan=PlanConfig(tool_offset_mm=[0.0, 0.0, 120.0]),
+                       load=LoadConfig(cg_offset_mm=[30.0, 0.0, 60.0]))

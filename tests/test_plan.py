@@ -1,0 +1,77 @@
+"""Test plans: consistent joint solutions, the automatic cube, the arc, CSV and CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import robometry
+from robometry.cli import app
+from robometry.errors import UnreachableError
+from robometry.iso9283.geometry import Cube, iso_points
+from robometry.iso9283.plan import find_cube, plan_arc, plan_csv, plan_iso
+
+ABB = robometry.load_robot("abb-irb1410").with_tool(np.array([0.03, 0.0, 0.12, 0, 0, 0]))
+
+
+def test_iso_plan_joints_reach_the_command_poses() -> None:
+    cube = Cube(np.array([0.9, 0.0, 0.7]), 0.4)
+    plan = plan_iso(ABB, cube)
+    assert plan.names == ("P1", "P5", "P4", "P3", "P2")
+    np.testing.assert_allclose(ABB.fk(plan.joints), plan.poses, atol=1e-10)
+    assert np.all(ABB.within_limits(plan.joints))
+    pts = iso_points(cube)
+    for name, T in zip(plan.names, plan.poses, strict=True):
+        np.testing.assert_allclose(T[:3, 3], pts[name], atol=1e-15)
+
+
+def test_auto_cube_fits_the_region_and_is_reachable() -> None:
+    lo, hi = np.array([0.4, -0.6, 0.2]), np.array([1.4, 0.6, 1.6])
+    cube = find_cube(ABB, lo, hi, grid=5)
+    assert np.all(cube.corners_m >= lo - 1e-12) and np.all(cube.corners_m <= hi + 1e-12)
+    assert cube.edge_m > 0.3
+    plan_iso(ABB, cube)  # raises if not reachable on one branch
+    std = find_cube(ABB, lo, hi, grid=5, standard_edges=True)
+    assert std.edge_m in (0.25, 0.40, 0.63, 1.00) and std.edge_m <= cube.edge_m + 1e-9
+
+
+def test_arc_is_above_the_cube_and_reachable() -> None:
+    cube = Cube(np.array([0.9, 0.0, 0.6]), 0.4)
+    arc = plan_arc(ABB, cube)
+    assert arc.names == tuple(f"M{k}" for k in range(1, 8))
+    z = arc.poses[:, 2, 3]
+    assert np.all(z >= cube.center_m[2] + 0.5 * cube.edge_m)
+    np.testing.assert_allclose(ABB.fk(arc.joints), arc.poses, atol=1e-10)
+
+
+def test_unreachable_cube_names_the_points() -> None:
+    with pytest.raises(UnreachableError, match=r"P\d at"):
+        plan_iso(ABB, Cube(np.array([2.5, 0.0, 0.5]), 0.4))
+
+
+def test_plan_csv_has_the_measurement_schema() -> None:
+    plan = plan_iso(ABB, Cube(np.array([0.9, 0.0, 0.7]), 0.4))
+    lines = plan_csv(plan).splitlines()
+    assert lines[0].split(",") == ["pose", "x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg",
+                                   "q1_deg", "q2_deg", "q3_deg", "q4_deg", "q5_deg", "q6_deg"]
+    assert len(lines) == 6 and lines[1].startswith("P1,900.000000,0.000000,700.000000")
+
+
+def test_plan_command_writes_csv_and_figure(tmp_path: Path) -> None:
+    out, fig = tmp_path / "plan.csv", tmp_path / "plan.png"
+    result = CliRunner().invoke(app, ["plan", "abb-irb1410", "--cube-center", "900,0,700",
+                                      "--cube-edge", "400", "--tool", "30,0,120", "--arc",
+                                      "--out", str(out), "--figure", str(fig)])
+    assert result.exit_code == 0, result.output
+    assert out.read_text().count("\n") == 1 + 5 + 7
+    assert fig.stat().st_size > 10_000
+
+
+def test_plan_command_rejects_conflicting_options(tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["plan", "abb-irb1410", "--auto", "--cube-edge", "400",
+                                      "--out", str(tmp_path / "x.csv")])
+    assert result.exit_code != 0
+    assert not (tmp_path / "x.csv").exists()
