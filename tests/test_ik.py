@@ -230,6 +230,23 @@ def test_wide_joint_range_representation() -> None:
     assert np.allclose(ik(model, T, seed=q), q, atol=1e-8), "nearest the seed with one"
 
 
+@pytest.mark.parametrize("name", ROBOTS)
+def test_general_wrist_twists_are_exact(name: str) -> None:
+    # α5, α6, β6 off ±90° / 0 keep the closed form exact (no projection, no polish) but
+    # take the kernels' general wrist path
+    model = perturbed(MODELS[name], alpha5=2e-3, alpha6=-1e-3, beta6=1e-3, beta1=1e-3)
+    assert ik_solver_kind(model) == ik_solver_kind(MODELS[name])
+    q = random_q(model, 500, seed=12)
+    q = q[sin_t5(model, q) > 1e-2]
+    T = model.fk(q)
+    sol = ik_all(model, T, polish=False)
+    ep, er = pose_errors(model, np.where(sol.valid[..., None], sol.q, 0.0), T[:, None])
+    assert np.where(sol.valid, ep, 0.0).max() < 1e-9
+    assert np.where(sol.valid, er, 0.0).max() < 1e-9
+    gap = np.where(sol.valid, angle_gap(sol.q, q[:, None, :]), np.inf).min(axis=1)
+    assert np.all(gap < 1e-7)
+
+
 # --- perturbed models (projection + polish) ----------------------------------------------
 @pytest.mark.parametrize("name", ROBOTS)
 @pytest.mark.parametrize("kind", ["params", "tool", "both"])

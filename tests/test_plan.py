@@ -75,3 +75,28 @@ def test_plan_command_rejects_conflicting_options(tmp_path: Path) -> None:
                                       "--out", str(tmp_path / "x.csv")])
     assert result.exit_code != 0
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_plan_simulate_evaluate_round_trip(tmp_path: Path) -> None:
+    """plan → simulated test → evaluate: with no errors and no tracker noise the robot
+    hits every command pose, so AP and RP vanish; with the paper's errors they do not."""
+    import json
+
+    run = CliRunner()
+    plan, meas, out = tmp_path / "plan.csv", tmp_path / "meas.csv", tmp_path / "eval.json"
+    assert run.invoke(app, ["plan", "abb-irb1410", "--cube-center", "900,0,700", "--cube-edge",
+                            "400", "--tool", "0,0,120", "--out", str(plan)]).exit_code == 0
+    for errors, noise, expect_zero in (("none", "--no-noise", True), ("paper", "--noise", False)):
+        r = run.invoke(app, ["simulate-test", "abb-irb1410", "--commands", str(plan), "--tool",
+                             "0,0,120", "--errors", errors, noise, "--out", str(meas)])
+        assert r.exit_code == 0, r.output
+        r = run.invoke(app, ["evaluate", "--commands", str(plan), "--measurements", str(meas),
+                             "--json", str(out)])
+        assert r.exit_code == 0, r.output
+        poses = json.loads(out.read_text())["poses"]
+        ap = max(p["AP_P"] for p in poses.values())
+        rp = max(p["RP_l"] for p in poses.values())
+        if expect_zero:
+            assert ap < 1e-4 and rp < 1e-4  # 5-decimal CSV rounding only
+        else:
+            assert ap > 0.1 and rp > 0.05

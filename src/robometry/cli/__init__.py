@@ -36,13 +36,24 @@ def main() -> None:
 
 
 def _register_all() -> None:
-    from robometry.cli import evaluate, kinematics, plan, robots, sensitivity, study
+    from robometry.cli import (
+        evaluate,
+        identify,
+        kinematics,
+        plan,
+        robots,
+        sensitivity,
+        simulate,
+        study,
+    )
 
     robots.register(app)
     kinematics.register(app)
     plan.register(app)
     sensitivity.register(app)
     evaluate.register(app)
+    identify.register(app)
+    simulate.register(app)
     study.register(app)
 
 

@@ -82,7 +82,10 @@ _POSE_QUANTITIES: dict[str, Kind] = {
     "a": "angle", "b": "angle", "c": "angle",
     "qw": "unitless", "qx": "unitless", "qy": "unitless", "qz": "unitless",
 }
-_COMMANDS = _Spec("commands", _POSE_QUANTITIES, ("pose", "x", "y", "z"))
+_JOINTS: dict[str, Kind] = {f"q{i}": "angle" for i in range(1, 13)}
+"""Joint solutions that ``robometry plan`` writes beside the command poses (q1_deg …);
+accepted in a commands file and not evaluated."""
+_COMMANDS = _Spec("commands", {**_POSE_QUANTITIES, **_JOINTS}, ("pose", "x", "y", "z"))
 _MEASUREMENTS = _Spec(
     "measurements",
     {**_POSE_QUANTITIES, "cycle": "integer", "t": "time", "direction": "label",

@@ -64,15 +64,17 @@ def _sincos(x):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, fastmath=_FM)
 def _atan2(y, x):  # type: ignore[no-untyped-def]
-    """atan2(y, x) in (−π, π], to about 1 ulp, inlined (no libm call): reduce to
-    t = min/max ≤ 1, then to |z| ≤ tan(π/8) by atan t = π/4 + atan((t − 1)/(t + 1))."""
+    """atan2(y, x) in (−π, π], to a few ulp, without a libm call: reduce to
+    t = min/max ≤ 1, then to |z| ≤ tan(π/8) by atan t = π/4 + atan((t − 1)/(t + 1)),
+    with one division."""
     ax = abs(x)
     ay = abs(y)
     mx = max(ax, ay)
     mn = min(ax, ay)
-    t = mn / mx if mx > 0.0 else 0.0
-    big = t > _TAN_PI_8
-    z = (t - 1.0) / (t + 1.0) if big else t
+    big = mn > _TAN_PI_8 * mx  # t = mn / mx > tan(π/8): z = (t − 1) / (t + 1)
+    num = mn - mx if big else mn
+    den = mn + mx if big else mx
+    z = num / den if mx > 0.0 else 0.0
     w = z * z
     p = _AT0 + w * (_AT1 + w * (_AT2 + w * (_AT3 + w * (_AT4 + w * (_AT5 + w * (
         _AT6 + w * (_AT7 + w * (_AT8 + w * (_AT9 + w * _AT10)))))))))
@@ -283,7 +285,7 @@ def _shoulder(px, py, pz, G, Cc, t_ref, slack):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True, fastmath=_FM)
 def ik_spherical(T, ref, L, Rt, G, M4, M5, M6, geo, sig, off, lo, hi,  # type: ignore[no-untyped-def]
-                 check, nan_bad, slack, q_out, code_out):
+                 check, nan_bad, slack, flip_pi, q_out, code_out):
     """All 8 closed-form branches of a spherical-wrist arm for targets T (N, 4, 4) [m].
 
     ``L`` = inv(H1)·inv(base), ``Rt`` = inv(tool); ``G``, ``M4..M6`` = Rx(α)Ry(β) of
@@ -294,7 +296,9 @@ def ik_spherical(T, ref, L, Rt, G, M4, M5, M6, geo, sig, off, lo, hi,  # type: i
     representation; ``check`` applies the limits, ``nan_bad`` writes NaN for branches
     outside them (else their folded values are kept). A cosine beyond ±1 by less than
     ``slack`` is clipped and the branch marked ``CODE_CLIPPED + code`` (for polishing
-    on a true model near the reach boundary). Writes q_out (N, 8, 6) [rad] and
+    on a true model near the reach boundary). ``flip_pi``: the wrist satisfies
+    N(ta + π, −t5, tb + π) = N(ta, t5, tb) (pure ±90° twists), so the second wrist
+    branch needs no atan2. Writes q_out (N, 8, 6) [rad] and
     code_out (N, 8).
     """
     d1, a2, bz, a3, wx, wy, d6 = geo[0], geo[1], geo[2], geo[3], geo[4], geo[5], geo[6]
@@ -352,9 +356,14 @@ def ik_spherical(T, ref, L, Rt, G, M4, M5, M6, geo, sig, off, lo, hi,  # type: i
                     _fail(q_out, code_out, k, 4 * ish + 2 * iel, 2, CODE_WRIST)
                     continue
                 c5code = CODE_CLIPPED + CODE_WRIST if cl5 and c3code == CODE_OK else c3code
+                t4 = t6 = 0.0
                 for iw in range(2):
                     t5 = psi5 + (s_nf if iw == 0 else -s_nf) * del5
-                    t4, t6, _ = _wrist(n0, n1, n2, M5, M6, t5, True, ref[kr, 3] + off[3])
+                    if iw == 1 and flip_pi:  # (t4 + π, −t5, t6 + π): the same rotation
+                        t4 += math.pi
+                        t6 += math.pi
+                    else:
+                        t4, t6, _ = _wrist(n0, n1, n2, M5, M6, t5, True, ref[kr, 3] + off[3])
                     b = 4 * ish + 2 * iel + iw
                     _emit(q_out, code_out, k, b, (t1, t2, t3, t4, t5, t6), c5code,
                           off, ref, kr, lo, hi, check, nan_bad)
@@ -379,7 +388,7 @@ def _ur_singular_elbow(n0, n1, n2, M5, M6, t5, u0, u1, d5, a34, m5x, m5y):  # ty
 
 @njit(cache=True, nogil=True, fastmath=_FM)
 def ik_ur(T, ref, L, Rt, G, M5, M6, geo, sig, off, lo, hi, check,  # type: ignore[no-untyped-def]
-          nan_bad, slack, q_out, code_out):
+          nan_bad, slack, flip_pi, q_out, code_out):
     """All 8 closed-form branches of a UR-type arm (axes 2, 3, 4 parallel).
 
     As :func:`ik_spherical`, with ``geo`` = (d1, a2, b, a3, a4, d5, d6, A5, B5, C5),
@@ -426,9 +435,16 @@ def ik_ur(T, ref, L, Rt, G, M5, M6, geo, sig, off, lo, hi, check,  # type: ignor
                 _fail(q_out, code_out, k, 4 * ish, 4, CODE_WRIST)
                 continue
             c5code = CODE_CLIPPED + CODE_WRIST if cl5 and c1code == CODE_OK else c1code
+            ta = tb = 0.0
+            sing = False
             for iw in range(2):
                 t5 = psi5 + (s_nf if iw == 0 else -s_nf) * del5
-                t234, t6, sing = _wrist(n0, n1, n2, M5, M6, t5, False, ref[kr, 5] + off[5])
+                if iw == 1 and flip_pi:  # (t234 + π, −t5, t6 + π): the same rotation
+                    ta += math.pi
+                    tb += math.pi
+                else:
+                    ta, tb, sing = _wrist(n0, n1, n2, M5, M6, t5, False, ref[kr, 5] + off[5])
+                t234, t6 = ta, tb
                 sa, ca = _sincos(t234)
                 ox = u0 - d5 * (ca * m5x - sa * m5y)  # origin of frame 4, in-plane
                 oy = u1 - d5 * (sa * m5x + ca * m5y)
@@ -510,8 +526,10 @@ def dls(Tt, q0, off, M, pA, base, tool, tol_m, tol_rad, max_iter,  # type: ignor
     q0 (N or 1, n) [rad] start values. Each iteration evaluates FK and the geometric
     Jacobian in one pass of the ``_step`` chain and solves the damped n × n normal
     equations by Cholesky; a step that does not lower the error is rejected and λ
-    raised. Writes q_out (N, n), conv_out (N,), iter_out (N,) and res_out (N, 2) =
-    (position residual [m], rotation residual [rad]).
+    raised. Iterates until both residuals are within half their tolerance (so that a
+    re-evaluation of FK, rounded differently, still finds them within it); converged
+    means within the tolerance. Writes q_out (N, n), conv_out (N,), iter_out (N,)
+    and res_out (N, 2) = (position residual [m], rotation residual [rad]).
     """
     N = Tt.shape[0]
     n = off.shape[0]
@@ -564,7 +582,9 @@ def dls(Tt, q0, off, M, pA, base, tool, tol_m, tol_rad, max_iter,  # type: ignor
                 lam = max(lam * 0.1, 1e-12)
                 ep = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
                 er = math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
-                if ep <= tol_m and er <= tol_rad:
+                # stop at half the tolerance: a re-evaluation of FK (other rounding)
+                # then still finds the result within it
+                if ep <= 0.5 * tol_m and er <= 0.5 * tol_rad:
                     conv = True
                     break
             else:
@@ -608,7 +628,9 @@ def dls(Tt, q0, off, M, pA, base, tool, tol_m, tol_rad, max_iter,  # type: ignor
                 q[j] = qb[j] + g[j]
         for j in range(n):
             q_out[k, j] = qb[j]
-        conv_out[k] = conv
+        ep = math.sqrt(eb[0] * eb[0] + eb[1] * eb[1] + eb[2] * eb[2])
+        er = math.sqrt(eb[3] * eb[3] + eb[4] * eb[4] + eb[5] * eb[5])
+        conv_out[k] = conv or (ep <= tol_m and er <= tol_rad)
         iter_out[k] = it
         res_out[k, 0] = math.sqrt(eb[0] * eb[0] + eb[1] * eb[1] + eb[2] * eb[2])
         res_out[k, 1] = math.sqrt(eb[3] * eb[3] + eb[4] * eb[4] + eb[5] * eb[5])

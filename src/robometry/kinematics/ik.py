@@ -31,7 +31,9 @@ models, see :mod:`robometry.robot.convert`); row i is
    is known once t1 is: the same wrist solution gives t2+t3+t4, t5, t6; the origin
    of frame 4 then follows (``p − d5 z5``) and a planar law of cosines gives t3 and t2.
 4. At a wrist singularity (axes 4 and 6 aligned) the free angle — t4 of a spherical
-   wrist, t6 of a UR arm — is taken from the seed (0 without one).
+   wrist, t6 of a UR arm — is taken from the seed (0 without one). On a UR arm the
+   choice also moves frame 4 (by d5 z5); where the seed's choice leaves the elbow out
+   of reach, t2+t3+t4 is taken so that the elbow is bent by 90° instead.
 5. ``q_i = t_i − θ_i`` is folded into the joint limits: of the representations
    ``q + 2πk`` within the limits the one nearest the seed (or 0) is kept; a branch
    with no representation within the limits of some joint is invalid.
@@ -71,7 +73,7 @@ from robometry.kinematics import _ik_kernels as _k
 from robometry.kinematics.fk import ChainConstants, chain_constants
 from robometry.robot.convert import dh_to_mdh
 from robometry.robot.model import RobotModel
-from robometry.spatial import FloatArray, inv_pose, pose, rotx, roty, wrap_angle
+from robometry.spatial import FloatArray, inv_pose, pose, rotx, roty, rotz, wrap_angle
 
 SolverKind = Literal["spherical-wrist", "ur"]
 
@@ -229,6 +231,7 @@ class _Plan:
     kind: SolverKind | None
     deviation: float  # [m, rad] distance of the model from its structural pattern
     args: tuple[FloatArray, ...]  # closed-form kernel constants, in the kernel's order
+    flip_pi: bool  # N(ta + π, −t5, tb + π) = N(ta, t5, tb) for this wrist
     lo: FloatArray  # joint limits with their slack [rad]
     hi: FloatArray
 
@@ -255,12 +258,28 @@ def _plan(model: RobotModel) -> _Plan:
     lo, hi = model.q_min - _LIMIT_TOL, model.q_max + _LIMIT_TOL
     kind = _classify(mdh, _LOOSE_TOL)
     if kind is None:
-        plan = _Plan(None, np.inf, (), lo, hi)
+        plan = _Plan(None, np.inf, (), False, lo, hi)
     else:
-        plan = _Plan(kind, _pattern_deviation(mdh, kind),
-                     _kernel_constants(_projection(mdh, kind), kind), lo, hi)
+        proj = _projection(mdh, kind)
+        plan = _Plan(kind, _pattern_deviation(mdh, kind), _kernel_constants(proj, kind),
+                     _wrist_flips_by_pi(proj), lo, hi)
     _PLANS[model] = plan
     return plan
+
+
+def _wrist_flips_by_pi(mdh: RobotModel) -> bool:
+    """Whether Rz(a)·M5·Rz(t)·M6·Rz(b) is unchanged by (a, t, b) → (a + π, −t, b + π)
+    — true for ±90° twists without β, as on the ABB, KUKA and UR arms — checked
+    numerically on a few angle triples (1e-14)."""
+    M5, M6 = _m(mdh.alpha[4], mdh.beta[4]), _m(mdh.alpha[5], mdh.beta[5])
+    angles = np.array([[0.3, 1.1, -0.7], [-2.0, 0.4, 2.5], [1.4, -2.2, 0.1]])
+
+    def wrist(a: FloatArray, t: FloatArray, b: FloatArray) -> FloatArray:
+        return np.asarray(rotz(a) @ M5 @ rotz(t) @ M6 @ rotz(b))
+
+    a, t, b = angles.T
+    diff = wrist(a, t, b) - wrist(a + np.pi, -t, b + np.pi)
+    return bool(np.abs(diff).max() < 1e-14)
 
 
 def _kernel_constants(mdh: RobotModel, kind: SolverKind) -> tuple[FloatArray, ...]:
@@ -297,7 +316,7 @@ def _closed_form(
     kernel: Callable[..., None] = (
         _k.ik_spherical if plan.kind == "spherical-wrist" else _k.ik_ur
     )
-    kernel(Tb, ref, *plan.args, plan.lo, plan.hi, check, nan_bad, slack, q, code)
+    kernel(Tb, ref, *plan.args, plan.lo, plan.hi, check, nan_bad, slack, plan.flip_pi, q, code)
     return q, code
 
 

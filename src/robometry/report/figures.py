@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from robometry.iso9283.geometry import Cube
 from robometry.iso9283.plan import TestPlan
@@ -93,7 +94,8 @@ def sensitivity_heatmap(values_mm: np.ndarray, points: tuple[str, ...],
                         parameters: tuple[str, ...], threshold_mm: float, title: str) -> Figure:
     """Points × parameters heat map [mm]; cells below the threshold hatched, structural
     zeros blank."""
-    fig, ax = plt.subplots(figsize=(min(2 + 0.42 * len(parameters), 16), 1.2 + 0.45 * len(points)))
+    size = (min(2 + 0.42 * len(parameters), 16), 1.2 + 0.45 * len(points))
+    fig, ax = plt.subplots(figsize=size)
     masked = np.ma.masked_invalid(values_mm)
     im = ax.imshow(masked, cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(parameters)), parameters, rotation=90, fontsize=8)
@@ -102,7 +104,7 @@ def sensitivity_heatmap(values_mm: np.ndarray, points: tuple[str, ...],
         for j in range(len(parameters)):
             v = values_mm[i, j]
             if np.isfinite(v) and v < threshold_mm:
-                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
                                            edgecolor="white", lw=0))
     fig.colorbar(im, ax=ax, label="mm", fraction=0.03)
     ax.set_title(f"{title} (hatched: below {threshold_mm:g} mm, blank: structural zero)",

@@ -68,7 +68,8 @@ def _value(v: float, scale: float, threshold: float, digits: int = 3,
         return ("/", "struct", None)
     text = f"{v / scale:.{digits}f}"
     if band is not None:
-        text += f"<br><span class='key'>{band[0] / scale:.{digits}f}–{band[1] / scale:.{digits}f}</span>"
+        lo, hi = band[0] / scale, band[1] / scale
+        text += f"<br><span class='key'>{lo:.{digits}f}–{hi:.{digits}f}</span>"
     return (text, "" if v >= threshold else "undet", round(v / scale, 9))
 
 
@@ -84,9 +85,10 @@ def _matrix(name: str, values: FloatArray, points: tuple[str, ...], params: tupl
             ) -> ReportTable:
     t = ReportTable(name, ["point", *params])
     for i, p in enumerate(points):
-        t.rows.append([_name(p), *(_value(values[i, j], scale, threshold, band=None if band is None
-                                          else (band[0][i, j], band[1][i, j]))
-                                   for j in range(len(params)))])
+        cells = [_value(values[i, j], scale, threshold,
+                        band=None if band is None else (band[0][i, j], band[1][i, j]))
+                 for j in range(len(params))]
+        t.rows.append([_name(p), *cells])
     return t
 
 
@@ -110,14 +112,15 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
     P = s.parameters
     t: dict[str, ReportTable] = {}
 
+    joints = [f"q{i + 1} [deg]" for i in range(r.setup.model.n_joints)]
     plan = ReportTable("plan", ["pose", "x [mm]", "y [mm]", "z [mm]", "a [deg]", "b [deg]",
-                                "c [deg]", *(f"q{i + 1} [deg]" for i in range(r.setup.model.n_joints))])
-    for p in (r.setup.plan, r.arc, r.designed):
-        v = p.xyzabc()
-        for k, name in enumerate(p.names):
-            plan.rows.append([_name(name), *(_plain(x, "{:.2f}") for x in v[k, :3] / MM),
-                              *(_plain(x, "{:.2f}") for x in v[k, 3:] / DEG),
-                              *(_plain(x, "{:.2f}") for x in p.joints[k] / DEG)])
+                                "c [deg]", *joints])
+    for tp in (r.setup.plan, r.arc, r.designed):
+        xyz = tp.xyzabc()
+        for k, name in enumerate(tp.names):
+            plan.rows.append([_name(name), *(_plain(x, "{:.2f}") for x in xyz[k, :3] / MM),
+                              *(_plain(x, "{:.2f}") for x in xyz[k, 3:] / DEG),
+                              *(_plain(x, "{:.2f}") for x in tp.joints[k] / DEG)])
     t["plan"] = plan
     t["positioning_accuracy"] = _matrix("positioning_accuracy", s.positioning_accuracy,
                                         s.points, P, MM, thr)
@@ -148,7 +151,8 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
                                                  "RP_l mean [mm]", "RP_l 5 % [mm]",
                                                  "RP_l 95 % [mm]"])
         for i, p in enumerate(mc.points):
-            m.rows.append([_name(p), _plain(mc.AP_band.mean[i] / MM), _plain(mc.AP_band.p5[i] / MM),
+            m.rows.append([_name(p), _plain(mc.AP_band.mean[i] / MM),
+                           _plain(mc.AP_band.p5[i] / MM),
                            _plain(mc.AP_band.p95[i] / MM), _plain(mc.p_exceed_AP[i], "{:.1%}"),
                            _plain(mc.RP_band.mean[i] / MM), _plain(mc.RP_band.p5[i] / MM),
                            _plain(mc.RP_band.p95[i] / MM)])
@@ -177,10 +181,9 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
         des.rows.append([_name(name), _plain(r.design.worst_ratio[k], "{:.2f}")])
     t["designed"] = des
     if r.validation is not None:
-        v = r.validation
         val = ReportTable("validation", ["point", "AP_P of the first drawn robot [mm]",
                                          "AP_P mean over the robots [mm]"])
-        for mcr in (v.iso, v.arc):
+        for mcr in (r.validation.iso, r.validation.arc):
             for i, p in enumerate(mcr.points):
                 val.rows.append([_name(p), _plain(mcr.AP_P[0, i] / MM),
                                  _plain(mcr.AP_band.mean[i] / MM)])
@@ -190,8 +193,8 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
         sett.rows.append([_name(key), _name(str(value))])
     sett.rows.append([_name("robot.tool (measuring point) [mm]"),
                       _name(str(np.round(r.setup.model.tool[:3] / MM, 3).tolist()))])
-    sett.rows.append([_name("load"), _name(f"{r.setup.payload.mass_kg:g} kg at "
-                                           f"{np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm")])
+    cg_mm = np.round(r.setup.payload.cg_m / MM, 1).tolist()
+    sett.rows.append([_name("load"), _name(f"{r.setup.payload.mass_kg:g} kg at {cg_mm} mm")])
     t["settings"] = sett
     src = ReportTable("sources", ["what", "source"])
     for group, text in r.setup.model.sources.items():
@@ -223,7 +226,7 @@ def _interactive_map(r: StudyResult) -> str:
 
     w = r.workspace
     p = w.positions / MM
-    usable = [j for j, name in enumerate(w.parameters) if np.all(np.isfinite(w.sensitivity[:, j]))]
+    usable = [j for j in range(len(w.parameters)) if np.all(np.isfinite(w.sensitivity[:, j]))]
     first = usable[0]
     fig = go.Figure(go.Scatter3d(
         x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers",
@@ -233,7 +236,7 @@ def _interactive_map(r: StudyResult) -> str:
     buttons = [{"label": w.parameters[j], "method": "restyle",
                 "args": [{"marker.color": [w.sensitivity[:, j] / MM]}]} for j in usable]
     fig.update_layout(
-        updatemenus=[{"buttons": buttons, "x": 0.0, "y": 1.08, "xanchor": "left"}],
+        updatemenus=[{"buttons": buttons, "x": 1.0, "y": 1.08, "xanchor": "right"}],
         scene={"xaxis_title": "x [mm]", "yaxis_title": "y [mm]", "zaxis_title": "z [mm]",
                "aspectmode": "data"},
         height=620, margin={"l": 0, "r": 0, "t": 40, "b": 0},
@@ -272,7 +275,8 @@ def study_json(r: StudyResult) -> dict[str, object]:
         inc = r.validation.increase_percent
         out["validation"] = {"load_kg": VALIDATION_LOAD_KG, "robots": len(inc),
                              "mean_increase_percent": float(np.mean(inc)),
-                             "increase_percent_p5_p50_p95": np.percentile(inc, [5, 50, 95]).tolist(),
+                             "increase_percent_p5_p50_p95":
+                                 np.percentile(inc, [5, 50, 95]).tolist(),
                              "share_of_robots_with_increase": float(np.mean(inc > 0))}
     return out
 
@@ -294,7 +298,8 @@ def _summary(r: StudyResult, tables: dict[str, ReportTable]) -> list[str]:
     if r.validation is not None:
         inc = r.validation.increase_percent
         lines.append(f"On {len(inc)} simulated robots the 7-point arc reports a mean AP_P "
-                     f"{np.mean(inc):+.1f} % relative to the ISO points (median {np.median(inc):+.1f} %, "
+                     f"{np.mean(inc):+.1f} % relative to the ISO points "
+                     f"(median {np.median(inc):+.1f} %, "
                      f"larger for {np.mean(inc > 0):.0%} of the robots); the paper measured "
                      "+37.4 % on its ABB IRB 1410.")
     return lines
@@ -343,8 +348,8 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
         summary=_summary(r, tables), tables={k: v.html() for k, v in tables.items()},
         figures=figs, first_order_agreement=f"{agreement / MM:.1e} mm",
         repetitions=cfg.sensitivity.repetitions, cycles=cfg.sensitivity.cycles,
-        load=f"{r.setup.payload.mass_kg:g} kg at {np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm "
-             "in the flange frame",
+        load=f"{r.setup.payload.mass_kg:g} kg at "
+             f"{np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm in the flange frame",
         plan_note=_plan_note(r),
         mc_note="No errors given." if mc is None else
         f"{mc.n_robots} virtual robots, every kinematic parameter, joint stiffness and joint "

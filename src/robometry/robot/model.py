@@ -214,6 +214,13 @@ class RobotModel:
 
         return fk(self, q, flange=flange)
 
+    def ik(self, T: FloatArray, **options: object) -> FloatArray:
+        """Joint angles (..., n) [rad] reaching measuring-point poses (..., 4, 4) [m];
+        options as :func:`robometry.kinematics.ik.ik` (seed, shoulder, elbow, wrist)."""
+        from robometry.kinematics.ik import ik
+
+        return ik(self, T, **options)  # type: ignore[arg-type]
+
     def link_frames(self, q: FloatArray) -> FloatArray:
         """All link frames (..., n + 1, 4, 4) [m] in the model's own convention."""
         from robometry.kinematics.fk import link_frames
