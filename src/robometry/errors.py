@@ -6,6 +6,8 @@ the CLI prints it without a traceback and exits non-zero.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 class RobometryError(Exception):
     """Base class of every error robometry raises on purpose."""
@@ -25,3 +27,13 @@ class UnreachableError(KinematicsError):
 
 class InputError(RobometryError):
     """A command-line argument or data file is malformed."""
+
+
+def where(path: str | Path, line: int | None = None, column: str | None = None) -> str:
+    """``file, line L, column 'C'`` for error messages (line 1 is a CSV's header)."""
+    s = str(path)
+    if line is not None:
+        s += f", line {line}"
+    if column is not None:
+        s += f", column '{column}'"
+    return s

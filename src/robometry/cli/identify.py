@@ -10,8 +10,6 @@ the library functions stay quiet.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
@@ -133,11 +131,9 @@ def calibration_table(study: CalibrationStudy) -> Table:
 def save_figure(study: CalibrationStudy, path: Path, repetition: int = 0) -> None:
     """Bars of |position error| before and after calibration at the validation poses of
     one repetition (paper Fig. 9), written atomically (temporary file + rename)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from robometry.report import figures  # selects the Agg backend; loads only when asked
     idx = study.validation_index[repetition]
     before = study.error_before_m[repetition] / MM
     after = study.error_after_m[repetition] / MM
@@ -152,18 +148,7 @@ def save_figure(study: CalibrationStudy, path: Path, repetition: int = 0) -> Non
                  f"(repetition {repetition + 1})")
     ax.legend()
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
-    console.print(f"wrote {path}")
+    console.print(f"wrote {figures.save_figure(fig, path, dpi=120)}")
 
 
 def _stiffness_json(study: StiffnessStudy, model: RobotModel) -> dict[str, Any]:

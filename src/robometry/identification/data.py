@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from robometry.errors import InputError
+from robometry.errors import InputError, where
 from robometry.files import atomic_write_text
 from robometry.spatial import DEG, MM, FloatArray
 
@@ -78,16 +78,6 @@ class MeasurementTable:
             joint=None if self.joint is None else self.joint[index],
             move=None if self.move is None else self.move[index],
         )
-
-
-def where(path: Path, line: int | None = None, column: str | None = None) -> str:
-    """``file, line L, column 'C'`` for error messages."""
-    s = str(path)
-    if line is not None:
-        s += f", line {line}"
-    if column is not None:
-        s += f", column '{column}'"
-    return s
 
 
 @dataclass(frozen=True)

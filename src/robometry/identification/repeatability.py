@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robometry.errors import InputError
-from robometry.identification.data import MeasurementTable, where
+from robometry.errors import InputError, where
+from robometry.identification.data import MeasurementTable
 from robometry.kinematics.jacobian import geometric_jacobian
 from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray

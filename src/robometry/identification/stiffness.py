@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from robometry.errors import InputError
-from robometry.identification.data import MeasurementTable, where
+from robometry.errors import InputError, where
+from robometry.identification.data import MeasurementTable
 from robometry.identification.observability import Identifiability, analyse
 from robometry.kinematics.jacobian import geometric_jacobian
 from robometry.robot.model import RobotModel

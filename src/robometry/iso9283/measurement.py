@@ -31,6 +31,7 @@ import pandas as pd  # type: ignore[import-untyped]  # pandas ships no stubs her
 from numpy.typing import NDArray
 
 from robometry.errors import InputError
+from robometry.errors import where as _where
 from robometry.iso9283.registration import RigidFit, apply_rigid, fit_rigid, pose_from_reflectors
 from robometry.spatial import DEG, MM, FloatArray, abc_from_rot, rot_abc
 
@@ -159,15 +160,6 @@ def parse_column_map(items: Sequence[str]) -> dict[str, str]:
                              "e.g. --map X=x_mm")
         out[src.strip()] = dst.strip()
     return out
-
-
-def _where(path: Path, line: int | None = None, column: str | None = None) -> str:
-    s = str(path)
-    if line is not None:
-        s += f", line {line}"
-    if column is not None:
-        s += f", column '{column}'"
-    return s
 
 
 @dataclass(frozen=True)

@@ -269,6 +269,19 @@ def _clip_cos(kap, slack):  # type: ignore[no-untyped-def]
     return a <= 1.0 + slack, a > 1.0 + _KAPPA_TOL, _acos(min(max(kap, -1.0), 1.0))
 
 
+@njit(inline="always", fastmath={"contract"})
+def _in_plane(t1, px, py, pz, a2, d1, G):  # type: ignore[no-untyped-def]
+    """sin, cos of t1 and the wrist point's coordinates (u0, u1) in the plane of the
+    parallel axes: u = G^T (Rz(t1)^T p − d1 e_z − a2 e_x)."""
+    s1, c1 = _sincos(t1)
+    x1 = c1 * px + s1 * py - a2
+    y1 = c1 * py - s1 * px
+    z1 = pz - d1
+    u0 = G[0, 0] * x1 + G[1, 0] * y1 + G[2, 0] * z1
+    u1 = G[0, 1] * x1 + G[1, 1] * y1 + G[2, 1] * z1
+    return s1, c1, u0, u1
+
+
 @njit(inline="always", fastmath=_FM)
 def _shoulder(px, py, pz, G, Cc, t_ref, slack):  # type: ignore[no-untyped-def]
     """(ok, clipped, psi, delta): t1 = psi ± delta solve (Rz(t1) g) · p = Cc, g = G e_z."""
@@ -328,12 +341,7 @@ def ik_spherical(T, ref, L, Rt, G, M4, M5, M6, geo, sig, off, lo, hi,  # type: i
         for ish in range(2):
             shs = 1.0 if ish == 0 else -1.0
             t1 = psi1 + shs * s_front * del1
-            s1, c1 = _sincos(t1)
-            x1 = c1 * px + s1 * py - a2
-            y1 = c1 * py - s1 * px
-            z1 = pz - d1
-            u0 = G[0, 0] * x1 + G[1, 0] * y1 + G[2, 0] * z1
-            u1 = G[0, 1] * x1 + G[1, 1] * y1 + G[2, 1] * z1
+            s1, c1, u0, u1 = _in_plane(t1, px, py, pz, a2, d1, G)
             ok3, cl3, del3 = _clip_cos((u0 * u0 + u1 * u1 - a3 * a3 - rw2) * inv2ar, slack)
             if not ok3:
                 _fail(q_out, code_out, k, 4 * ish, 4, CODE_ELBOW)
@@ -422,12 +430,7 @@ def ik_ur(T, ref, L, Rt, G, M5, M6, geo, sig, off, lo, hi, check,  # type: ignor
         for ish in range(2):
             shs = 1.0 if ish == 0 else -1.0
             t1 = psi1 + shs * s_front * del1
-            s1, c1 = _sincos(t1)
-            x1 = c1 * px + s1 * py - a2
-            y1 = c1 * py - s1 * px
-            z1 = pz - d1
-            u0 = G[0, 0] * x1 + G[1, 0] * y1 + G[2, 0] * z1
-            u1 = G[0, 1] * x1 + G[1, 1] * y1 + G[2, 1] * z1
+            s1, c1, u0, u1 = _in_plane(t1, px, py, pz, a2, d1, G)
             x0r, x1r = _rz_t(s1, c1, (P[0], P[1], P[2]), (P[3], P[4], P[5]))
             n0, n1, n2 = _tmul(G, x0r, x1r, (P[6], P[7], P[8]))
             ok5, cl5, del5 = _wrist_t5(n0, n1, n2, C5, H5, H5C5, slack)
