@@ -70,6 +70,16 @@ def _step(T, Mj, pAj, s, c):  # type: ignore[no-untyped-def]
     px += r00 * pAj[0] + r01 * pAj[1] + r02 * pAj[2]
     py += r10 * pAj[0] + r11 * pAj[1] + r12 * pAj[2]
     pz += r20 * pAj[0] + r21 * pAj[1] + r22 * pAj[2]
+    if Mj[0, 0] == 1.0 and Mj[0, 2] == 0.0:
+        # β = 0, M = Rx(α): only columns 1 and 2 mix (the usual D-H row, 3× cheaper)
+        ca, sa = Mj[1, 1], Mj[2, 1]
+        u1, r02 = r01 * ca + r02 * sa, r02 * ca - r01 * sa
+        r00, r01 = c * r00 + s * u1, c * u1 - s * r00
+        u1, r12 = r11 * ca + r12 * sa, r12 * ca - r11 * sa
+        r10, r11 = c * r10 + s * u1, c * u1 - s * r10
+        u1, r22 = r21 * ca + r22 * sa, r22 * ca - r21 * sa
+        r20, r21 = c * r20 + s * u1, c * u1 - s * r20
+        return (r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)
     u0, u1, r02 = _rows_times(r00, r01, r02, Mj[0], Mj[1], Mj[2])
     r00, r01 = c * u0 + s * u1, c * u1 - s * u0
     u0, u1, r12 = _rows_times(r10, r11, r12, Mj[0], Mj[1], Mj[2])

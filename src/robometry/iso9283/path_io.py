@@ -1,0 +1,246 @@
+"""Measurement files of the path, compliance and weaving tests (ISO 9283:1998 clauses 8,
+10, 11).
+
+Three kinds of CSV file, with the column and unit rules of
+:mod:`robometry.iso9283.measurement` (every quantity's column states its unit; errors
+name the file, the 1-based line and the column; files are only read, never changed;
+everything is SI once read):
+
+* **command path** — ``point`` (unique name), ``x_<u>``, ``y_<u>``, ``z_<u>`` and an
+  optional orientation (``a/b/c_<u>`` or ``qw … qz``): the ordered calculation points of
+  the command path (path accuracy), its vertices (cornering: every interior point is a
+  corner) or its centre line (velocity, weaving);
+* **sampled paths** — ``cycle`` (integer), optional ``t_<u>``, ``x/y/z_<u>``, optional
+  orientation: the attained paths, one row per sample, in time order within a cycle;
+* **compliance steps** — ``direction`` (``+x``, ``-x``, ``+y``, ``-y``, ``+z``, ``-z``),
+  ``force_n`` [N], optional ``cycle``, ``x/y/z_<u>``: one row per load step, the
+  unloaded pose as the step with force 0.
+
+docs/measurement-format.md ("Path, compliance and weaving data") describes the schema.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from robometry.errors import InputError
+from robometry.iso9283.measurement import (
+    _POSE_QUANTITIES,
+    IntArray,
+    StrArray,
+    _orientation,
+    _read,
+    _Spec,
+    _where,
+    read_header,
+)
+from robometry.spatial import FloatArray
+
+__all__ = [
+    "DIRECTIONS",
+    "CommandPath",
+    "ComplianceSteps",
+    "SampledPaths",
+    "read_command_path",
+    "read_compliance",
+    "read_sampled_paths",
+]
+
+DIRECTIONS: dict[str, tuple[float, float, float]] = {
+    "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
+    "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+    "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0),
+}
+"""Force directions of the static compliance test (clause 10) and their unit vectors."""
+
+_ORIENTATION = {k: v for k, v in _POSE_QUANTITIES.items() if k != "pose"}
+_PATH_COMMANDS = _Spec("command path", {"point": "label", **_ORIENTATION},
+                       ("point", "x", "y", "z"))
+_PATH_SAMPLES = _Spec("path measurements", {"cycle": "integer", "t": "time", **_ORIENTATION},
+                      ("cycle", "x", "y", "z"))
+_COMPLIANCE = _Spec(
+    "compliance",
+    {"direction": "label", "force_n": "unitless", "cycle": "integer", "x": "length",
+     "y": "length", "z": "length"},
+    ("direction", "force_n", "x", "y", "z"),
+)
+
+
+@dataclass(frozen=True)
+class CommandPath:
+    """The command path: ``point`` (m,) names, ``position`` (m, 3) [m], ``abc`` (m, 3) ISO
+    angles [rad] or ``None``, ``line`` (m,) the CSV line of each point."""
+
+    path: Path
+    point: StrArray
+    position: FloatArray
+    line: IntArray
+    abc: FloatArray | None
+
+
+@dataclass(frozen=True)
+class SampledPaths:
+    """Attained paths, rows grouped by cycle (file order kept within a cycle), SI units.
+
+    ``cycles`` (n,) cycle numbers, ascending; the samples of cycle
+    ``cycles[j]`` are rows ``start[j]:start[j + 1]`` of ``position`` (N, 3) [m], ``t``
+    (N,) [s] or ``None``, ``abc`` (N, 3) [rad] or ``None`` and ``line`` (N,).
+    """
+
+    path: Path
+    cycles: IntArray
+    start: IntArray
+    position: FloatArray
+    line: IntArray
+    t: FloatArray | None
+    abc: FloatArray | None
+
+    @property
+    def counts(self) -> IntArray:
+        """Samples per cycle, (n,)."""
+        out: IntArray = np.diff(self.start)
+        return out
+
+    def lines_of(self, j: int) -> str:
+        """The CSV lines of cycle index ``j``, as text for messages (``lines 5–80``)."""
+        lo, hi = int(self.line[self.start[j]]), int(self.line[self.start[j + 1] - 1])
+        return f"line {lo}" if lo == hi else f"lines {lo}–{hi}"
+
+    def padded(self, values: FloatArray) -> FloatArray:
+        """Per-sample ``values`` (N, ...) as (n_cycles, max samples, ...), each cycle padded
+        with copies of its last sample: a padded path ends with zero-length segments,
+        which cross no plane and move no distance."""
+        counts = self.counts
+        k = np.arange(int(counts.max()))
+        index = self.start[:-1, None] + np.minimum(k[None, :], counts[:, None] - 1)
+        out: FloatArray = values[index]
+        return out
+
+
+@dataclass(frozen=True)
+class ComplianceSteps:
+    """Load steps of a static compliance test (clause 10), SI units.
+
+    ``direction`` (N,) labels (keys of :data:`DIRECTIONS`), ``force`` (N,) [N] (≥ 0, the
+    magnitude along the direction), ``position`` (N, 3) [m], ``cycle`` (N,) (1 when the
+    file has no cycle column), ``line`` (N,).
+    """
+
+    path: Path
+    direction: StrArray
+    force: FloatArray
+    position: FloatArray
+    cycle: IntArray
+    line: IntArray
+
+
+def _check_mapping(path: Path, mapping: Mapping[str, str] | None) -> dict[str, str]:
+    """Drop column renames that this file's header does not use."""
+    header = set(read_header(path))
+    return {k: v for k, v in (mapping or {}).items() if k in header}
+
+
+def read_command_path(path: str | Path, mapping: Mapping[str, str] | None = None
+                      ) -> CommandPath:
+    """The ordered points of a command path (at least 2, names unique, consecutive points
+    distinct)."""
+    p = Path(path)
+    p, cols, lines = _read(p, _PATH_COMMANDS, _check_mapping(p, mapping))
+    names = cols["point"]
+    uniq, first, counts = np.unique(names, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        dup = uniq[np.argmax(counts > 1)]
+        where = lines[names == dup]
+        raise InputError(f"{_where(p, int(where[1]), 'point')}: point {dup!r} appears twice "
+                         f"(also line {int(where[0])}); names must be unique.")
+    if len(names) < 2:
+        raise InputError(f"{_where(p)}: a command path needs at least 2 points, the file "
+                         f"lists {len(names)}; add points.")
+    pos = np.stack([cols["x"], cols["y"], cols["z"]], axis=-1)
+    same = np.flatnonzero(np.all(pos[1:] == pos[:-1], axis=-1))
+    if same.size:
+        i = int(same[0]) + 1
+        raise InputError(f"{_where(p, int(lines[i]), 'x')}: point {names[i]!r} repeats the "
+                         "previous point, so the path direction there is undefined; remove "
+                         "one of them.")
+    return CommandPath(path=p, point=names, position=pos, line=lines,
+                       abc=_orientation(p, cols, lines))
+
+
+def read_sampled_paths(path: str | Path, mapping: Mapping[str, str] | None = None, *,
+                       min_samples: int = 2, need_time: bool = False) -> SampledPaths:
+    """Attained paths: rows grouped by ``cycle``; within a cycle, ``t`` must increase
+    strictly (when given) and there must be at least ``min_samples`` rows."""
+    p = Path(path)
+    p, cols, lines = _read(p, _PATH_SAMPLES, _check_mapping(p, mapping))
+    t = cols.get("t")
+    if need_time and t is None:
+        raise InputError(f"{_where(p, 1)}: this evaluation needs the sample times; add a "
+                         "column t_s (or t_ms).")
+    cycle = cols["cycle"]
+    order = np.argsort(cycle, kind="stable")
+    sorted_cycle = cycle[order]
+    starts = np.flatnonzero(np.r_[True, sorted_cycle[1:] != sorted_cycle[:-1]])
+    start = np.r_[starts, len(order)].astype(np.int64)
+    counts = np.diff(start)
+    abc = _orientation(p, cols, lines)
+    out = SampledPaths(
+        path=p, cycles=sorted_cycle[starts], start=start,
+        position=np.stack([cols["x"], cols["y"], cols["z"]], axis=-1)[order],
+        line=lines[order], t=None if t is None else t[order],
+        abc=None if abc is None else abc[order],
+    )
+    few = np.flatnonzero(counts < min_samples)
+    if few.size:
+        j = int(few[0])
+        raise InputError(f"{_where(p, int(out.line[out.start[j]]), 'cycle')}: cycle "
+                         f"{int(out.cycles[j])} has {int(counts[j])} sample(s), this evaluation "
+                         f"needs at least {min_samples} per cycle; measure the path more "
+                         "densely or remove the cycle.")
+    if out.t is not None:
+        dt = np.diff(out.t)
+        inner = np.ones(dt.shape, dtype=bool)
+        inner[out.start[1:-1] - 1] = False  # steps between cycles are not time steps
+        bad = np.flatnonzero(inner & (dt <= 0.0))
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise InputError(f"{_where(p, int(out.line[i]), 't')}: time {out.t[i]:.9g} s does "
+                             f"not increase after line {int(out.line[i - 1])} "
+                             f"({out.t[i - 1]:.9g} s) in the same cycle; give every cycle's "
+                             "samples in time order with distinct times.")
+    return out
+
+
+def read_compliance(path: str | Path, mapping: Mapping[str, str] | None = None
+                    ) -> ComplianceSteps:
+    """Load steps of a static compliance test; the force column must be ``force_n``."""
+    p = Path(path)
+    mapping = _check_mapping(p, mapping)
+    for raw in read_header(p):
+        name = mapping.get(raw, raw)
+        if name != "force_n" and (name == "force" or name.startswith("force_")):
+            raise InputError(f"{_where(p, 1, raw)}: state the force in newtons: name the "
+                             "column force_n (convert other units first).")
+    p, cols, lines = _read(p, _COMPLIANCE, mapping)
+    direction = cols["direction"]
+    unknown = np.flatnonzero(~np.isin(direction, list(DIRECTIONS)))
+    if unknown.size:
+        i = int(unknown[0])
+        raise InputError(f"{_where(p, int(lines[i]), 'direction')}: direction "
+                         f"{direction[i]!r} is not one of {', '.join(DIRECTIONS)}.")
+    force = cols["force_n"]
+    negative = np.flatnonzero(force < 0.0)
+    if negative.size:
+        i = int(negative[0])
+        raise InputError(f"{_where(p, int(lines[i]), 'force_n')}: force {force[i]:.6g} N is "
+                         "negative; give the magnitude and the sign in the direction column.")
+    cycle = cols.get("cycle")
+    return ComplianceSteps(
+        path=p, direction=direction, force=force,
+        position=np.stack([cols["x"], cols["y"], cols["z"]], axis=-1),
+        cycle=np.ones(len(force), dtype=np.int64) if cycle is None else cycle, line=lines,
+    )
