@@ -38,6 +38,7 @@ def main() -> None:
 def _register_all() -> None:
     from robometry.cli import (
         evaluate,
+        evaluate_path,
         identify,
         kinematics,
         plan,
@@ -52,6 +53,7 @@ def _register_all() -> None:
     plan.register(app)
     sensitivity.register(app)
     evaluate.register(app)
+    evaluate_path.register(app)
     identify.register(app)
     simulate.register(app)
     study.register(app)

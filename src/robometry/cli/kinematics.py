@@ -30,6 +30,12 @@ def parse_floats(text: str, count: int, option: str) -> np.ndarray:
     return values
 
 
+def fixed(value: float, digits: int = 2) -> str:
+    """``value`` with ``digits`` decimals, without the "-0.00" of a tiny negative number."""
+    text = f"{value:.{digits}f}"
+    return text[1:] if text.startswith("-") and not text.strip("-0.") else text
+
+
 def pose_record(xyzabc: np.ndarray) -> dict[str, float]:
     """A pose (x, y, z [m], a, b, c [rad]) as a record in mm and deg."""
     keys = ("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg")
@@ -64,7 +70,7 @@ def register(app: typer.Typer) -> None:
                       "(ISO 9283 fixed-axis angles a, b, c)")
         for k in record:
             table.add_column(k, justify="right")
-        table.add_row(*(f"{v:.4f}" for v in record.values()))
+        table.add_row(*(fixed(v, 4) for v in record.values()))
         console.print(table)
 
     @app.command("ik")
@@ -95,5 +101,5 @@ def register(app: typer.Typer) -> None:
         for i in range(model.n_joints):
             table.add_column(f"q{i + 1}", justify="right")
         for name, q in found:
-            table.add_row(name, *(f"{x:.4f}" for x in q))
+            table.add_row(name, *(fixed(x, 4) for x in q))
         console.print(table)

@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from robometry.cli.kinematics import parse_floats
+from robometry.cli.kinematics import fixed, parse_floats
 from robometry.errors import InputError
 from robometry.files import atomic_write_text
 from robometry.iso9283.geometry import PLANES, Cube
@@ -39,8 +39,8 @@ def plan_tables(plan: TestPlan) -> tuple[Table, Table]:
         joints.add_column(f"q{i + 1}", justify="right")
     v = plan.xyzabc()
     for k, name in enumerate(plan.names):
-        poses.add_row(name, *(f"{x:.2f}" for x in [*(v[k, :3] / MM), *(v[k, 3:] / DEG)]))
-        joints.add_row(name, *(f"{x:.2f}" for x in plan.joints[k] / DEG))
+        poses.add_row(name, *(fixed(x) for x in [*(v[k, :3] / MM), *(v[k, 3:] / DEG)]))
+        joints.add_row(name, *(fixed(x) for x in plan.joints[k] / DEG))
     return poses, joints
 
 

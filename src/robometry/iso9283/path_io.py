@@ -110,15 +110,9 @@ class SampledPaths:
         lo, hi = int(self.line[self.start[j]]), int(self.line[self.start[j + 1] - 1])
         return f"line {lo}" if lo == hi else f"lines {lo}–{hi}"
 
-    def padded(self, values: FloatArray) -> FloatArray:
-        """Per-sample ``values`` (N, ...) as (n_cycles, max samples, ...), each cycle padded
-        with copies of its last sample: a padded path ends with zero-length segments,
-        which cross no plane and move no distance."""
-        counts = self.counts
-        k = np.arange(int(counts.max()))
-        index = self.start[:-1, None] + np.minimum(k[None, :], counts[:, None] - 1)
-        out: FloatArray = values[index]
-        return out
+    def split(self, values: FloatArray) -> list[FloatArray]:
+        """Per-sample ``values`` (N, ...) cut into one array per cycle."""
+        return [values[self.start[j]:self.start[j + 1]] for j in range(len(self.cycles))]
 
 
 @dataclass(frozen=True)

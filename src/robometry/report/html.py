@@ -75,7 +75,7 @@ def _value(v: float, scale: float, threshold: float, digits: int = 3,
 
 def _plain(v: float, fmt: str = "{:.3f}") -> Cell:
     text = fmt.format(v)
-    if text.startswith("-") and not any(ch in "123456789" for ch in text):
+    if text.startswith("-") and not text.strip("-0.%"):
         text = text[1:]  # "-0.00" from rounding a tiny negative number
     return (text, "", v)
 
