@@ -60,7 +60,10 @@ def test_report_files_are_complete(report: Path) -> None:
     assert "mean_increase_percent" in data["validation"]
     tables = {p.name for p in (folder / "tables").glob("*.csv")}
     assert {"positioning_accuracy.csv", "positioning_repeatability.csv", "map_patterns.csv",
-            "point_set_comparison.csv", "validation.csv", "settings.csv"} <= tables
+            "point_set_comparison.csv", "validation.csv", "settings.csv",
+            "workspace_map.csv"} <= tables
+    rows = (folder / "tables" / "workspace_map.csv").read_text().splitlines()
+    assert len(rows) == 1 + 300 and rows[0].startswith("q1_deg,") and "k2_mm" in rows[0]
     text = report.read_text()
     assert "class='undet'" in text and "class='struct'" in text  # marked, not hidden
     assert "<script" in text and not re.search(r"<script[^>]*\bsrc=", text)  # inline: offline

@@ -220,21 +220,27 @@ def _flat(d: dict[str, object], prefix: str = "") -> dict[str, object]:
     return out
 
 
+FIGURE_POINTS = 4000
+"""Configurations drawn in the map figures (the first ones: they are random already);
+the CSV holds them all."""
+
+
 def _interactive_map(r: StudyResult) -> str:
     """One plotly 3-D scatter with a menu over the parameters (plotly.js inline)."""
     import plotly.graph_objects as go
 
     w = r.workspace
-    p = w.positions / MM
-    usable = [j for j in range(len(w.parameters)) if np.all(np.isfinite(w.sensitivity[:, j]))]
+    p = w.positions[:FIGURE_POINTS] / MM
+    sens = w.sensitivity[:FIGURE_POINTS] / MM
+    usable = [j for j in range(len(w.parameters)) if np.all(np.isfinite(sens[:, j]))]
     first = usable[0]
     fig = go.Figure(go.Scatter3d(
         x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers",
-        marker={"size": 2.5, "color": w.sensitivity[:, first] / MM, "colorscale": "Viridis",
+        marker={"size": 2.5, "color": sens[:, first], "colorscale": "Viridis",
                 "colorbar": {"title": "mm"}},
         hovertemplate="x %{x:.0f}  y %{y:.0f}  z %{z:.0f} mm<br>AP_P %{marker.color:.4f} mm"))
     buttons = [{"label": w.parameters[j], "method": "restyle",
-                "args": [{"marker.color": [w.sensitivity[:, j] / MM]}]} for j in usable]
+                "args": [{"marker.color": [sens[:, j]]}]} for j in usable]
     fig.update_layout(
         updatemenus=[{"buttons": buttons, "x": 1.0, "y": 1.08, "xanchor": "right"}],
         scene={"xaxis_title": "x [mm]", "yaxis_title": "y [mm]", "zaxis_title": "z [mm]",
@@ -243,6 +249,20 @@ def _interactive_map(r: StudyResult) -> str:
         title="AP_P sensitivity over the workspace")
     html_text: str = fig.to_html(full_html=False, include_plotlyjs=True, div_id="map3d")
     return html_text
+
+
+def write_map_csv(r: StudyResult, path: Path) -> None:
+    """The whole workspace map: joints [deg], measuring point [mm] and the AP_P
+    sensitivity to each parameter [mm] (empty: structural zero), one row per
+    configuration."""
+    w = r.workspace
+    n = w.q.shape[1]
+    head = [*(f"q{i + 1}_deg" for i in range(n)), "x_mm", "y_mm", "z_mm",
+            *(f"{p}_mm" for p in w.parameters)]
+    import pandas as pd  # type: ignore[import-untyped]
+
+    data = np.column_stack([w.q / DEG, w.positions / MM, w.sensitivity / MM])
+    pd.DataFrame(data, columns=head).to_csv(path, index=False, float_format="%.6g", na_rep="")
 
 
 def study_json(r: StudyResult) -> dict[str, object]:
@@ -324,7 +344,8 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
             s.positioning_accuracy / MM, s.points, s.parameters, thr,
             "Positioning accuracy AP_P vs kinematic errors [mm]")),
         "maps": figures.figure_png_base64(figures.workspace_maps_figure(
-            w.positions, {n: w.sensitivity[:, w.parameters.index(n)] / MM for n in show})),
+            w.positions[:FIGURE_POINTS],
+            {n: w.sensitivity[:FIGURE_POINTS, w.parameters.index(n)] / MM for n in show})),
         "montecarlo": None if r.monte_carlo is None else figures.figure_png_base64(
             figures.histogram({p: r.monte_carlo.AP_P[:, i] / MM
                                for i, p in enumerate(r.monte_carlo.points)},
@@ -336,7 +357,8 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
                               "paper: +37.4 % (one real ABB IRB 1410)")),
     }
     agreement = np.nanmax(np.abs(s.positioning_accuracy_first_order - s.positioning_accuracy))
-    files = ["study.json", *(f"tables/{t.name}.csv" for t in tables.values())]
+    files = ["study.json", *(f"tables/{t.name}.csv" for t in tables.values()),
+             "tables/workspace_map.csv"]
     mc = r.monte_carlo
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(resources.files("robometry.report") / "templates")),
@@ -379,6 +401,7 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
                                         encoding="utf-8")
         for t in tables.values():
             (tmp / "tables" / f"{t.name}.csv").write_text(t.csv(), encoding="utf-8")
+        write_map_csv(r, tmp / "tables" / "workspace_map.csv")
         os.chmod(tmp, 0o755)
         old = None
         if target.exists():
