@@ -59,3 +59,26 @@ def test_bad_input_exits_nonzero_without_traceback(tmp_path: Path) -> None:
         assert "Traceback" not in proc.stderr + proc.stdout
         assert "error:" in proc.stderr
     assert "bad.toml: units: missing" in _run("robot", "show", str(bad)).stderr
+
+
+def test_ik_lists_branches_that_reach_the_pose() -> None:
+    result = runner.invoke(app, ["ik", "ur5", "--pose", "400,100,300,180,0,0", "--json"])
+    assert result.exit_code == 0
+    data = json.loads(result.output)
+    assert len(data["solutions"]) >= 4
+    import numpy as np
+
+    import robometry
+    from robometry.spatial import pose_from_xyzabc
+
+    ur5 = robometry.load_robot("ur5")
+    target = pose_from_xyzabc(np.array([0.4, 0.1, 0.3, np.pi, 0.0, 0.0]))
+    for sol in data["solutions"]:
+        np.testing.assert_allclose(ur5.fk(np.radians(sol["joints_deg"])), target, atol=1e-9)
+
+
+def test_ik_says_why_a_pose_is_unreachable() -> None:
+    far = _run("ik", "abb-irb1410", "--pose", "5000,0,1195,0,-90,180")
+    assert far.returncode == 2 and "out of reach" in far.stderr
+    limits = _run("ik", "abb-irb1410", "--pose", "300,0,300,0,0,0")
+    assert limits.returncode == 2 and "joint limits" in limits.stderr

@@ -80,23 +80,23 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     ) -> None:
         """Inverse kinematics: every joint solution (branch) reaching a pose."""
-        from robometry.kinematics.ik import ik_all
+        from robometry.kinematics.ik import ik, ik_all
 
         model = load_robot(robot)
         v = parse_floats(pose, 6, "--pose") * np.array([MM] * 3 + [DEG] * 3)
-        sols = ik_all(model, pose_from_xyzabc(v))
+        target = pose_from_xyzabc(v)
+        sols = ik_all(model, target)
         found = [(name, sols.q[i] / DEG) for i, name in enumerate(sols.branches)
                  if sols.valid[i]]
         if not found:
-            raise InputError(
-                f"--pose {pose}: no joint solution within {model.name}'s joint limits reaches "
-                "this pose; check the position against the robot's reach and the orientation")
+            ik(model, target)  # raises UnreachableError saying why (reach, limits, …)
+            raise InputError(f"--pose {pose}: no joint solution within {model.name}'s limits")
         if as_json:
             print(json.dumps({"robot": model.name, "pose": pose_record(v),
                               "solutions": [{"branch": n, "joints_deg": q.tolist()}
                                             for n, q in found]}, indent=2))
             return
-        table = Table(title=f"{model.name}: joint solutions [deg]")
+        table = Table(title=f"{model.name}: joint solutions (deg)")
         table.add_column("branch")
         for i in range(model.n_joints):
             table.add_column(f"q{i + 1}", justify="right")
