@@ -93,17 +93,17 @@ def result_tables(report: PathReport, max_rows: int) -> list[Table]:
         t = Table(title="ISO 9283 static compliance (10)")
         for h in ("direction", "cycles", "steps", "max force (N)", "compliance (mm/N)"):
             t.add_column(h, justify="right")
-        for c in report.compliance:
-            t.add_row(c.direction, str(c.n_cycles), str(len(c.force_N)),
-                      f"{float(c.force_N.max()):.4g}", f"{c.compliance_m_per_N / MM:.4g}")
+        for d in report.compliance:
+            t.add_row(d.direction, str(d.n_cycles), str(len(d.force_N)),
+                      f"{float(d.force_N.max()):.4g}", f"{d.compliance_m_per_N / MM:.4g}")
         return [t]
     t = Table(title="ISO 9283 cornering deviations (8.4*) (mm)")
     for h in ("corner", "CR", "CO", "CR per cycle", "CO per cycle"):
         t.add_column(h, justify="left" if h == "corner" else "right")
-    for c in report.corners[:max_rows]:
-        t.add_row(escape(c.corner), _mm(c.result.CR_max), _mm(c.result.CO_max),
-                  ", ".join(_mm(float(v)) for v in c.result.CR),
-                  ", ".join(_mm(float(v)) for v in c.result.CO))
+    for k in report.corners[:max_rows]:
+        t.add_row(escape(k.corner), _mm(k.result.CR_max), _mm(k.result.CO_max),
+                  ", ".join(_mm(float(v)) for v in k.result.CR),
+                  ", ".join(_mm(float(v)) for v in k.result.CO))
     return [t]
 
 

@@ -24,10 +24,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
-from robometry.errors import InputError
+from robometry.errors import InputError, where
 from robometry.iso9283.measurement import (
     _POSE_QUANTITIES,
     IntArray,
@@ -35,7 +37,6 @@ from robometry.iso9283.measurement import (
     _orientation,
     _read,
     _Spec,
-    _where,
     read_header,
 )
 from robometry.spatial import FloatArray
@@ -57,6 +58,7 @@ DIRECTIONS: dict[str, tuple[float, float, float]] = {
 }
 """Force directions of the static compliance test (clause 10) and their unit vectors."""
 
+_T = TypeVar("_T", bound=np.generic)
 _ORIENTATION = {k: v for k, v in _POSE_QUANTITIES.items() if k != "pose"}
 _PATH_COMMANDS = _Spec("command path", {"point": "label", **_ORIENTATION},
                        ("point", "x", "y", "z"))
@@ -110,7 +112,7 @@ class SampledPaths:
         lo, hi = int(self.line[self.start[j]]), int(self.line[self.start[j + 1] - 1])
         return f"line {lo}" if lo == hi else f"lines {lo}–{hi}"
 
-    def split(self, values: FloatArray) -> list[FloatArray]:
+    def split(self, values: NDArray[_T]) -> list[NDArray[_T]]:
         """Per-sample ``values`` (N, ...) cut into one array per cycle."""
         return [values[self.start[j]:self.start[j + 1]] for j in range(len(self.cycles))]
 
@@ -145,20 +147,20 @@ def read_command_path(path: str | Path, mapping: Mapping[str, str] | None = None
     p = Path(path)
     p, cols, lines = _read(p, _PATH_COMMANDS, _check_mapping(p, mapping))
     names = cols["point"]
-    uniq, first, counts = np.unique(names, return_index=True, return_counts=True)
+    uniq, counts = np.unique(names, return_counts=True)
     if np.any(counts > 1):
         dup = uniq[np.argmax(counts > 1)]
         where = lines[names == dup]
-        raise InputError(f"{_where(p, int(where[1]), 'point')}: point {dup!r} appears twice "
+        raise InputError(f"{where(p, int(where[1]), 'point')}: point {dup!r} appears twice "
                          f"(also line {int(where[0])}); names must be unique.")
     if len(names) < 2:
-        raise InputError(f"{_where(p)}: a command path needs at least 2 points, the file "
+        raise InputError(f"{where(p)}: a command path needs at least 2 points, the file "
                          f"lists {len(names)}; add points.")
     pos = np.stack([cols["x"], cols["y"], cols["z"]], axis=-1)
     same = np.flatnonzero(np.all(pos[1:] == pos[:-1], axis=-1))
     if same.size:
         i = int(same[0]) + 1
-        raise InputError(f"{_where(p, int(lines[i]), 'x')}: point {names[i]!r} repeats the "
+        raise InputError(f"{where(p, int(lines[i]), 'x')}: point {names[i]!r} repeats the "
                          "previous point, so the path direction there is undefined; remove "
                          "one of them.")
     return CommandPath(path=p, point=names, position=pos, line=lines,
@@ -173,7 +175,7 @@ def read_sampled_paths(path: str | Path, mapping: Mapping[str, str] | None = Non
     p, cols, lines = _read(p, _PATH_SAMPLES, _check_mapping(p, mapping))
     t = cols.get("t")
     if need_time and t is None:
-        raise InputError(f"{_where(p, 1)}: this evaluation needs the sample times; add a "
+        raise InputError(f"{where(p, 1)}: this evaluation needs the sample times; add a "
                          "column t_s (or t_ms).")
     cycle = cols["cycle"]
     order = np.argsort(cycle, kind="stable")
@@ -191,7 +193,7 @@ def read_sampled_paths(path: str | Path, mapping: Mapping[str, str] | None = Non
     few = np.flatnonzero(counts < min_samples)
     if few.size:
         j = int(few[0])
-        raise InputError(f"{_where(p, int(out.line[out.start[j]]), 'cycle')}: cycle "
+        raise InputError(f"{where(p, int(out.line[out.start[j]]), 'cycle')}: cycle "
                          f"{int(out.cycles[j])} has {int(counts[j])} sample(s), this evaluation "
                          f"needs at least {min_samples} per cycle; measure the path more "
                          "densely or remove the cycle.")
@@ -202,7 +204,7 @@ def read_sampled_paths(path: str | Path, mapping: Mapping[str, str] | None = Non
         bad = np.flatnonzero(inner & (dt <= 0.0))
         if bad.size:
             i = int(bad[0]) + 1
-            raise InputError(f"{_where(p, int(out.line[i]), 't')}: time {out.t[i]:.9g} s does "
+            raise InputError(f"{where(p, int(out.line[i]), 't')}: time {out.t[i]:.9g} s does "
                              f"not increase after line {int(out.line[i - 1])} "
                              f"({out.t[i - 1]:.9g} s) in the same cycle; give every cycle's "
                              "samples in time order with distinct times.")
@@ -217,20 +219,20 @@ def read_compliance(path: str | Path, mapping: Mapping[str, str] | None = None
     for raw in read_header(p):
         name = mapping.get(raw, raw)
         if name != "force_n" and (name == "force" or name.startswith("force_")):
-            raise InputError(f"{_where(p, 1, raw)}: state the force in newtons: name the "
+            raise InputError(f"{where(p, 1, raw)}: state the force in newtons: name the "
                              "column force_n (convert other units first).")
     p, cols, lines = _read(p, _COMPLIANCE, mapping)
     direction = cols["direction"]
     unknown = np.flatnonzero(~np.isin(direction, list(DIRECTIONS)))
     if unknown.size:
         i = int(unknown[0])
-        raise InputError(f"{_where(p, int(lines[i]), 'direction')}: direction "
+        raise InputError(f"{where(p, int(lines[i]), 'direction')}: direction "
                          f"{direction[i]!r} is not one of {', '.join(DIRECTIONS)}.")
     force = cols["force_n"]
     negative = np.flatnonzero(force < 0.0)
     if negative.size:
         i = int(negative[0])
-        raise InputError(f"{_where(p, int(lines[i]), 'force_n')}: force {force[i]:.6g} N is "
+        raise InputError(f"{where(p, int(lines[i]), 'force_n')}: force {force[i]:.6g} N is "
                          "negative; give the magnitude and the sign in the direction column.")
     cycle = cols.get("cycle")
     return ComplianceSteps(
