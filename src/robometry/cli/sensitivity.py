@@ -81,6 +81,9 @@ def print_result(r: SensitivityResult, threshold_m: float, ori_threshold_rad: fl
             console.print(matrix_table(f"Orientation accuracy |AP_{c}| vs joint-stiffness "
                                        "errors", r.stiffness_orientation_accuracy[..., m], r,
                                        ks, MRAD, "mrad", ori_threshold_rad))
+    diff = np.nanmax(np.abs(r.positioning_accuracy_first_order - r.positioning_accuracy))
+    console.print(f"first-order estimate (identification Jacobian) vs perturbation: largest "
+                  f"difference {diff / MM:.1e} mm")
     console.print(f"'/' structural zero; [dim]dim*[/] below the detection threshold "
                   f"({threshold_m / MM:g} mm, {ori_threshold_rad / MRAD:g} mrad)")
 
