@@ -134,7 +134,7 @@ class ComplianceSteps:
     line: IntArray
 
 
-def _check_mapping(path: Path, mapping: Mapping[str, str] | None) -> dict[str, str]:
+def _used_mapping(path: Path, mapping: Mapping[str, str] | None) -> dict[str, str]:
     """Drop column renames that this file's header does not use."""
     header = set(read_header(path))
     return {k: v for k, v in (mapping or {}).items() if k in header}
@@ -145,14 +145,14 @@ def read_command_path(path: str | Path, mapping: Mapping[str, str] | None = None
     """The ordered points of a command path (at least 2, names unique, consecutive points
     distinct)."""
     p = Path(path)
-    p, cols, lines = _read(p, _PATH_COMMANDS, _check_mapping(p, mapping))
+    p, cols, lines = _read(p, _PATH_COMMANDS, _used_mapping(p, mapping))
     names = cols["point"]
     uniq, counts = np.unique(names, return_counts=True)
     if np.any(counts > 1):
         dup = uniq[np.argmax(counts > 1)]
-        where = lines[names == dup]
-        raise InputError(f"{where(p, int(where[1]), 'point')}: point {dup!r} appears twice "
-                         f"(also line {int(where[0])}); names must be unique.")
+        at = lines[names == dup]
+        raise InputError(f"{where(p, int(at[1]), 'point')}: point {dup!r} appears twice "
+                         f"(also line {int(at[0])}); names must be unique.")
     if len(names) < 2:
         raise InputError(f"{where(p)}: a command path needs at least 2 points, the file "
                          f"lists {len(names)}; add points.")
@@ -172,7 +172,7 @@ def read_sampled_paths(path: str | Path, mapping: Mapping[str, str] | None = Non
     """Attained paths: rows grouped by ``cycle``; within a cycle, ``t`` must increase
     strictly (when given) and there must be at least ``min_samples`` rows."""
     p = Path(path)
-    p, cols, lines = _read(p, _PATH_SAMPLES, _check_mapping(p, mapping))
+    p, cols, lines = _read(p, _PATH_SAMPLES, _used_mapping(p, mapping))
     t = cols.get("t")
     if need_time and t is None:
         raise InputError(f"{where(p, 1)}: this evaluation needs the sample times; add a "
@@ -215,7 +215,7 @@ def read_compliance(path: str | Path, mapping: Mapping[str, str] | None = None
                     ) -> ComplianceSteps:
     """Load steps of a static compliance test; the force column must be ``force_n``."""
     p = Path(path)
-    mapping = _check_mapping(p, mapping)
+    mapping = _used_mapping(p, mapping)
     for raw in read_header(p):
         name = mapping.get(raw, raw)
         if name != "force_n" and (name == "force" or name.startswith("force_")):
