@@ -6,6 +6,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from robometry.errors import InputError
+
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and an
@@ -20,3 +22,14 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def refuse_input_as_output(path: Path | None, inputs: list[Path], option: str) -> None:
+    """Raise if the output ``path`` of ``option`` is one of the input files: inputs are
+    never overwritten."""
+    if path is None:
+        return
+    for p in inputs:
+        if p.exists() and path.resolve() == p.resolve():
+            raise InputError(f"{option} {path}: that is an input file, which is never "
+                             "overwritten; choose another output path.")

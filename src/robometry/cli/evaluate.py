@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from robometry.errors import InputError
-from robometry.files import atomic_write_text
+from robometry.files import atomic_write_text, refuse_input_as_output
 from robometry.iso9283.evaluate import (
     EvaluationReport,
     EvaluationSettings,
@@ -115,15 +115,6 @@ def exchangeability_table(report: EvaluationReport) -> Table | None:
     return table
 
 
-def _check_output(path: Path | None, inputs: list[Path], option: str) -> None:
-    if path is None:
-        return
-    for p in inputs:
-        if p.exists() and path.resolve() == p.resolve():
-            raise InputError(f"{option} {path}: that is an input file, which is never "
-                             "overwritten; choose another output path.")
-
-
 def register(app: typer.Typer) -> None:
     """Add ``evaluate`` to ``app``."""
 
@@ -167,7 +158,7 @@ def register(app: typer.Typer) -> None:
         overshoot, drift, exchangeability) of measured poses against their command poses."""
         inputs = [p for p in (commands, measurements, registration, tool) if p is not None]
         for option, out in (("--json", json_out), ("--csv", csv_out)):
-            _check_output(out, inputs, option)
+            refuse_input_as_output(out, inputs, option)
         pair = _DEFAULTS.distance_poses
         if distance_poses is not None:
             parts = [p.strip() for p in distance_poses.split(",")]

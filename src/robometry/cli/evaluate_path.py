@@ -11,8 +11,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from robometry.cli.evaluate import _check_output
-from robometry.files import atomic_write_text
+from robometry.files import atomic_write_text, refuse_input_as_output
 from robometry.iso9283.measurement import parse_column_map
 from robometry.iso9283.path_evaluate import (
     PathKind,
@@ -142,7 +141,7 @@ def register(app: typer.Typer) -> None:
         reorientation), cornering CR/CO, path velocity AV/RV/FV, static compliance and
         weaving WS/WF from measured paths against the command path."""
         inputs = [p for p in (commands, measurements) if p is not None]
-        _check_output(json_out, inputs, "--json")
+        refuse_input_as_output(json_out, inputs, "--json")
         settings = PathSettings(
             command_speed_m_s=None if command_speed_mm_s is None else command_speed_mm_s * MM,
             velocity_trim=velocity_trim,
