@@ -309,7 +309,7 @@ def test_velocity_needs_a_time_column(tmp_path: Path, capsys: pytest.CaptureFixt
 
 @pytest.mark.parametrize(("text", "expected"), [
     ("direction,force_n,x_mm,y_mm,z_mm\n+x,0,0,0,0\nx+,10,0.1,0,0\n", "'x+' is not one of"),
-    ("direction,force,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,10,0.1,0,0\n", "name the column force_n"),
+    ("direction,force,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,10,0.1,0,0\n", "does not state its unit. Rename it force_n or force_kn"),
     ("direction,force_n,x_mm,y_mm,z_mm\n+x,5,0,0,0\n+x,10,0.1,0,0\n", "no unloaded step"),
     ("direction,force_n,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,-10,0.1,0,0\n", "is negative"),
 ])
@@ -339,3 +339,13 @@ def test_errors_in_a_subprocess(tmp_path: Path) -> None:
         assert "Traceback" not in proc.stdout + proc.stderr
         assert expected in " ".join(proc.stderr.split())
     assert {p: p.read_bytes() for p in (c, bad, good)} == before
+
+
+def test_compliance_force_in_kilonewtons(tmp_path: Path) -> None:
+    """force_kn is converted: 0.01 kN moving the point 0.1 mm is 0.01 mm/N."""
+    from robometry.iso9283.path_io import read_compliance
+
+    f = tmp_path / "c.csv"
+    f.write_text("direction,force_kn,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,0.01,0.1,0,0\n")
+    steps = read_compliance(f)
+    np.testing.assert_allclose(steps.force, [0.0, 10.0])

@@ -51,7 +51,7 @@ __all__ = [
     "tables_from_arrays",
 ]
 
-Kind = Literal["length", "angle", "time", "unitless", "label", "integer"]
+Kind = Literal["length", "angle", "time", "force", "unitless", "label", "integer"]
 StrArray = NDArray[np.object_]
 IntArray = NDArray[np.int64]
 
@@ -59,6 +59,7 @@ UNITS: dict[str, dict[str, float]] = {
     "length": {"mm": MM, "m": 1.0},
     "angle": {"deg": DEG, "rad": 1.0},
     "time": {"s": 1.0, "ms": 1e-3},
+    "force": {"n": 1.0, "kn": 1e3},
 }
 """Accepted unit suffixes per quantity and their factor to SI."""
 

@@ -66,9 +66,9 @@ _PATH_SAMPLES = _Spec("path measurements", {"cycle": "integer", "t": "time", **_
                       ("cycle", "x", "y", "z"))
 _COMPLIANCE = _Spec(
     "compliance",
-    {"direction": "label", "force_n": "unitless", "cycle": "integer", "x": "length",
+    {"direction": "label", "force": "force", "cycle": "integer", "x": "length",
      "y": "length", "z": "length"},
-    ("direction", "force_n", "x", "y", "z"),
+    ("direction", "force", "x", "y", "z"),
 )
 
 
@@ -213,26 +213,20 @@ def read_sampled_paths(path: str | Path, mapping: Mapping[str, str] | None = Non
 
 def read_compliance(path: str | Path, mapping: Mapping[str, str] | None = None
                     ) -> ComplianceSteps:
-    """Load steps of a static compliance test; the force column must be ``force_n``."""
-    p = Path(path)
-    mapping = _used_mapping(p, mapping)
-    for raw in read_header(p):
-        name = mapping.get(raw, raw)
-        if name != "force_n" and (name == "force" or name.startswith("force_")):
-            raise InputError(f"{where(p, 1, raw)}: state the force in newtons: name the "
-                             "column force_n (convert other units first).")
-    p, cols, lines = _read(p, _COMPLIANCE, mapping)
+    """Load steps of a static compliance test; the force column is ``force_n`` or
+    ``force_kn``."""
+    p, cols, lines = _read(Path(path), _COMPLIANCE, _used_mapping(Path(path), mapping))
     direction = cols["direction"]
     unknown = np.flatnonzero(~np.isin(direction, list(DIRECTIONS)))
     if unknown.size:
         i = int(unknown[0])
         raise InputError(f"{where(p, int(lines[i]), 'direction')}: direction "
                          f"{direction[i]!r} is not one of {', '.join(DIRECTIONS)}.")
-    force = cols["force_n"]
+    force = cols["force"]
     negative = np.flatnonzero(force < 0.0)
     if negative.size:
         i = int(negative[0])
-        raise InputError(f"{where(p, int(lines[i]), 'force_n')}: force {force[i]:.6g} N is "
+        raise InputError(f"{where(p, int(lines[i]), 'force')}: force {force[i]:.6g} N is "
                          "negative; give the magnitude and the sign in the direction column.")
     cycle = cols.get("cycle")
     return ComplianceSteps(
