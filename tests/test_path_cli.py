@@ -309,7 +309,8 @@ def test_velocity_needs_a_time_column(tmp_path: Path, capsys: pytest.CaptureFixt
 
 @pytest.mark.parametrize(("text", "expected"), [
     ("direction,force_n,x_mm,y_mm,z_mm\n+x,0,0,0,0\nx+,10,0.1,0,0\n", "'x+' is not one of"),
-    ("direction,force,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,10,0.1,0,0\n", "does not state its unit. Rename it force_n or force_kn"),
+    ("direction,force,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,10,0.1,0,0\n",
+     "does not state its unit. Rename it force_n or force_kn"),
     ("direction,force_n,x_mm,y_mm,z_mm\n+x,5,0,0,0\n+x,10,0.1,0,0\n", "no unloaded step"),
     ("direction,force_n,x_mm,y_mm,z_mm\n+x,0,0,0,0\n+x,-10,0.1,0,0\n", "is negative"),
 ])
