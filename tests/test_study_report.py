@@ -103,3 +103,15 @@ def test_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -> No
                     "--window-size=1400,2400", f"--screenshot={shot}", url],
                    capture_output=True, timeout=180, check=True)
     assert shot.stat().st_size > 50_000
+
+
+def test_robots_without_paper_data_get_simulated_error_inputs() -> None:
+    from robometry.study.setup import setup_study
+
+    cfg = paper_config("ur5")
+    assert (cfg.errors.kinematic, cfg.errors.repeatability, cfg.errors.stiffness) == \
+        ("simulated", "simulated", "none")
+    setup = setup_study(cfg)
+    assert setup.errors.kinematic and all(v > 0 for v in setup.errors.kinematic.values())
+    assert "SIMULATED" in setup.errors.sources["kinematic"]
+    assert paper_config("kuka-kr240").errors.stiffness == "paper"  # 10 % (paper Sec. 5.2)

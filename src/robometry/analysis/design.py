@@ -37,15 +37,19 @@ def greedy_detectability(wmap: WorkspaceMap, k: int, threshold_m: float,
     detectability ratio max_i s_ip / threshold over the parameters (those with a map;
     ``parameters`` restricts them). Parameters below the threshold at every candidate
     cannot be revealed by any choice and are left out of the objective (see
-    :func:`undetectable_everywhere`)."""
+    :func:`undetectable_everywhere`) — unless no parameter is detectable anywhere, when
+    all of them count."""
     if not 1 <= k <= len(wmap.q):
         raise InputError(f"number of designed points must lie in 1..{len(wmap.q)}, got {k}")
     hopeless = set(undetectable_everywhere(wmap, threshold_m))
-    cols = [j for j, p in enumerate(wmap.parameters)
-            if np.all(np.isfinite(wmap.sensitivity[:, j])) and p not in hopeless and
-            (parameters is None or p in parameters)]
-    if not cols:
-        raise InputError("no parameter is detectable anywhere in the map: nothing to design for")
+    usable = [j for j, p in enumerate(wmap.parameters)
+              if np.all(np.isfinite(wmap.sensitivity[:, j])) and
+              (parameters is None or p in parameters)]
+    if not usable:
+        raise InputError("the map holds no parameter with a finite sensitivity: give error "
+                         "inputs (errors.kinematic or errors.stiffness)")
+    # When nothing is detectable anywhere, still pick the points that come closest.
+    cols = [j for j in usable if wmap.parameters[j] not in hopeless] or usable
     S = wmap.sensitivity[:, cols] / threshold_m  # (N, P)
     best = np.zeros(len(cols))
     chosen: list[int] = []

@@ -29,13 +29,16 @@ def register(app: typer.Typer) -> None:
         """Run the whole sensitivity study and write DIR/index.html with CSV and JSON."""
         from robometry.report.html import write_report  # matplotlib/plotly load lazily
 
-        cfg = load_config(config) if config is not None else paper_config()
-        updates: dict[str, object] = {}
-        if robot is not None:
-            updates["robot"] = robot
-        if seed is not None:
-            updates["seed"] = seed
-        cfg = cfg.model_copy(update=updates)
+        if config is not None:
+            cfg = load_config(config)
+            updates: dict[str, object] = {}
+            if robot is not None:
+                updates["robot"] = robot
+            if seed is not None:
+                updates["seed"] = seed
+            cfg = cfg.model_copy(update=updates)
+        else:
+            cfg = paper_config(robot or "abb-irb1410", 1 if seed is None else seed)
         start = time.perf_counter()
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                       TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),

@@ -52,7 +52,9 @@ def true_robot_std(model: RobotModel) -> dict[str, float]:
     """Standard deviation [SI] of each kinematic parameter of a true robot drawn around
     ``model``: its built-in identified values when it has them, else the defaults."""
     if model.name in builtin_error_models():
-        return dict(load_errors("paper", model).kinematic)
+        paper = load_errors("paper", model).kinematic
+        if paper:  # the KUKA's built-in data hold stiffness errors only
+            return dict(paper)
     hayati = hayati_joints(model)
     out: dict[str, float] = {}
     for j in range(1, model.n_joints + 1):

@@ -309,8 +309,13 @@ def _summary(r: StudyResult, tables: dict[str, ReportTable]) -> list[str]:
     lines.append(f"Positioning accuracy at the {len(s.points)} test points cannot detect "
                  f"{len(low)} of {len(s.parameters)} kinematic errors: "
                  f"{', '.join(low) if low else 'none'} (below {thr / MM:g} mm everywhere).")
-    lines.append("Positioning repeatability responds only to joint-angle errors: d, a and alpha "
-                 "are structural zeros, as the paper finds (Table 8).")
+    if s.positioning_repeatability is not None:
+        lines.append("Positioning repeatability responds only to joint-angle errors: d, a and "
+                     "alpha are structural zeros, as the paper finds (Table 8).")
+    simulated = [g for g, text in r.setup.errors.sources.items() if "SIMULATED" in text]
+    if simulated:
+        lines.append(f"Error inputs made on a virtual robot, not measured: {', '.join(simulated)} "
+                     "(see Settings and sources); replace them with your own calibration.")
     if s.stiffness_positioning_accuracy is not None:
         best = np.max(np.nan_to_num(s.stiffness_positioning_accuracy, nan=-1.0), axis=0)
         order = [f"k{i + 1}" for i in np.argsort(-best)[:2]]

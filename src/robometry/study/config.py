@@ -15,7 +15,7 @@ Example (every key optional but ``robot``)::
     mass_kg = 5.0                    # default: the robot's rated load
     cg_offset_mm = [30.0, 0.0, 60.0]
     [errors]
-    kinematic = "paper"              # or a path to an error table, or "none"
+    kinematic = "paper"              # or "simulated", "none", or a path to an error table
     repeatability = "paper"
     stiffness = "paper"
     [sensitivity]
@@ -87,7 +87,8 @@ class LoadConfig(_Strict):
 
 
 class ErrorsConfig(_Strict):
-    """Error inputs: "paper" (built-in), "none", or a path to an error table."""
+    """Error inputs: "paper" (built-in), "simulated" (kinematic, repeatability: made the
+    paper's way on a virtual robot), "none", or a path to an error table."""
 
     kinematic: str = "paper"
     repeatability: str = "paper"
@@ -159,7 +160,8 @@ def load_config(path: str | Path) -> StudyConfig:
     base = p.parent
     cfg = parse_config(doc, p)
     # Relative paths in the file are relative to the file, not the working directory.
-    fixed = {k: v if v in ("paper", "none") or Path(v).is_absolute() else str(base / v)
+    fixed = {k: v if v in ("paper", "simulated", "none") or Path(v).is_absolute()
+             else str(base / v)
              for k, v in cfg.errors.model_dump().items()}
     robot = cfg.robot if not cfg.robot.endswith(".toml") or Path(cfg.robot).is_absolute() \
         else str(base / cfg.robot)

@@ -19,7 +19,7 @@ from robometry.iso9283.plan import (
 )
 from robometry.robot import load_robot
 from robometry.robot.model import RobotModel
-from robometry.simulation.errors import ErrorModel, load_errors
+from robometry.simulation.errors import ErrorModel, TrackerNoise, load_errors
 from robometry.spatial import DEG, MM
 from robometry.stiffness import Payload
 from robometry.study.config import StudyConfig
@@ -67,15 +67,66 @@ def _plan(cfg: StudyConfig, model: RobotModel) -> tuple[TestPlan, Cube | None]:
                     fraction=p.fraction), cube
 
 
+SIMULATED_POSES = 60
+"""Poses of the simulated calibration (the paper measured 60, Sec. 4.3)."""
+
+
+def simulated_errors(model: RobotModel, seed: int) -> ErrorModel:
+    """Error inputs for a robot without measured ones, made the paper's way on a virtual
+    robot (Sec. 4.3): a true robot drawn around the nominal one, 60 random poses
+    measured by a virtual laser tracker, the 20 × 80/20 calibration protocol → the
+    Bessel standard deviation of each identified kinematic parameter; joint
+    repeatability: the simulation's default. Every source says it is simulated."""
+    from robometry.identification.kinematic import KinematicCalibration, kinematic_std
+    from robometry.identification.synthetic import (
+        DEFAULT_LENGTH_STD_M,
+        draw_true_robot,
+        paper_repeatability,
+        random_joints,
+        simulate_kinematic,
+    )
+
+    rng = np.random.default_rng(seed)
+    true = draw_true_robot(model, rng)
+    q = random_joints(model, SIMULATED_POSES, rng)
+    repeatability = paper_repeatability(model)
+    # The joints do not sit exactly where the controller reads them: repeatability
+    # errors, like tracker noise, scatter the identified parameters (paper Sec. 4.3).
+    eps = repeatability.sample(rng, (SIMULATED_POSES,)) - repeatability.mean_rad
+    data = simulate_kinematic(true, q + eps, rng, TrackerNoise())
+    study = KinematicCalibration(model).cross_validate(q, data.position, rng=rng,
+                                                       source="simulated data")
+    tracker = TrackerNoise()
+    return ErrorModel(
+        model.name, kinematic=kinematic_std(study), repeatability=repeatability,
+        sources={
+            "kinematic": f"SIMULATED calibration (no measured data): {SIMULATED_POSES} random "
+            f"poses of a robot drawn around the nominal one (σ {DEFAULT_LENGTH_STD_M / MM:g} mm"
+            f" / 0.1 mrad unless built-in), its joints off by their repeatability errors, "
+            f"tracker ±({tracker.mpe_constant_m * 1e6:g} µm + {tracker.mpe_per_metre * 1e6:g}"
+            f" µm/m), 20 × 80/20 splits, Bessel std, seed {seed}",
+            "repeatability": "SIMULATION DEFAULT (no measured data): joint errors "
+            "N(0, 0.1 mrad) unless built-in",
+        })
+
+
 def _errors(cfg: StudyConfig, model: RobotModel) -> ErrorModel:
-    """Each group of error inputs from its own source ("paper", "none" or a file)."""
+    """Each group of error inputs from its own source ("paper", "simulated", "none" or
+    a file)."""
     e = cfg.errors
-    picked: dict[str, ErrorModel | None] = {
-        group: None if source == "none" else load_errors(source, model)
-        for group, source in (("kinematic", e.kinematic), ("repeatability", e.repeatability),
-                              ("stiffness", e.stiffness))
-    }
+    sim: ErrorModel | None = None
+    picked: dict[str, ErrorModel | None] = {}
+    for group, source in (("kinematic", e.kinematic), ("repeatability", e.repeatability),
+                          ("stiffness", e.stiffness)):
+        if source == "simulated":
+            sim = sim or simulated_errors(model, cfg.seed)
+            picked[group] = sim
+        else:
+            picked[group] = None if source == "none" else load_errors(source, model)
     kin, rep, stf = picked["kinematic"], picked["repeatability"], picked["stiffness"]
+    if e.stiffness == "simulated":
+        raise InputError("errors.stiffness = \"simulated\" is not available: give "
+                         "\"paper\", \"none\" or an error table (robometry identify-stiffness)")
     sources = {g: m.sources.get(g, str(getattr(e, g))) for g, m in picked.items() if m}
     return ErrorModel(
         model.name,
