@@ -186,7 +186,7 @@ def register(app: typer.Typer) -> None:
                                            help="Before/after error bars (PNG, Fig. 9)."),
         repetitions: int = typer.Option(20, help="Repeated random splits (paper: 20)."),
         train_fraction: float = typer.Option(0.8, help="Training share of each split."),
-        seed: int = typer.Option(0, help="Seed of the random splits."),
+        seed: int = typer.Option(0, min=0, help="Seed of the random splits."),
         tool_mm: str | None = typer.Option(None, "--tool-mm", help=(
             "Measuring point x,y,z in the flange [mm] (default: the robot's tool).")),
         position_sigma_um: float = typer.Option(10.0, help="Position weight σ [µm]."),
@@ -252,7 +252,7 @@ def register(app: typer.Typer) -> None:
             "Write the stiffness standard deviations as an error table.")),
         repetitions: int = typer.Option(20, help="Repeated random splits (paper: 20)."),
         train_fraction: float = typer.Option(0.75, help="Training share (paper: 30 of 40)."),
-        seed: int = typer.Option(0, help="Seed of the random splits."),
+        seed: int = typer.Option(0, min=0, help="Seed of the random splits."),
         load_cg_mm: str = typer.Option("30,0,60", "--load-cg-mm", help=(
             "Centre of gravity of the test load in the flange frame x,y,z [mm].")),
         tool_mm: str | None = typer.Option(None, "--tool-mm", help=(
@@ -359,7 +359,7 @@ def register(app: typer.Typer) -> None:
         robot: str = typer.Argument(..., help="Nominal robot: built-in name or robot TOML."),
         out: Path = typer.Option(..., "--out", help="CSV file to write."),
         poses: int = typer.Option(60, help="Random poses (paper: 60 kinematic, 20 stiffness)."),
-        seed: int = typer.Option(0, help="Seed of everything random."),
+        seed: int = typer.Option(0, min=0, help="Seed of everything random."),
         kind: Kind = typer.Option(Kind.kinematic, help="Data set to simulate."),
         noise: bool = typer.Option(True, "--noise/--no-noise", help="Laser-tracker noise."),
         kinematic_errors: bool = typer.Option(True, "--kinematic-errors/--no-kinematic-errors",

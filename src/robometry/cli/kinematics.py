@@ -56,6 +56,9 @@ def register(app: typer.Typer) -> None:
         """Forward kinematics: pose of the measuring point for given joint angles."""
         model = load_robot(robot)
         q = parse_floats(joints_deg, model.n_joints, "--joints-deg") * DEG
+        if np.any(np.abs(q) > 10 * 2 * np.pi):
+            raise InputError(f"--joints-deg {joints_deg}: joint angles beyond ±3600° are not "
+                             "plausible; give degrees")
         if not model.within_limits(q):
             bad = [i + 1 for i in range(model.n_joints)
                    if not model.q_min[i] <= q[i] <= model.q_max[i]]

@@ -62,8 +62,9 @@ def register(app: typer.Typer) -> None:
             False, "--standard-edges", help="--auto: only edges 250/400/630/1000 mm."),
         plane: str = typer.Option("C1-C2-C7-C8", "--plane",
                                   help=f"Test plane: {', '.join(PLANES)}."),
-        tool: str = typer.Option("0,0,0", "--tool",
-                                 help="Measuring point in the flange x,y,z [mm]."),
+        tool: str | None = typer.Option(
+            None, "--tool", help="Measuring point in the flange x,y,z [mm] (default: the "
+            "robot file's tool)."),
         orientation: str | None = typer.Option(
             None, "--orientation", help="Test orientation a,b,c [deg] (default 180,0,0: "
             "tool pointing down)."),
@@ -77,9 +78,15 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Plan an ISO 9283 pose test: cube, plane, P1-P5 (and the arc M1-M7)."""
         model = load_robot(robot)
-        model = model.with_tool(np.r_[parse_floats(tool, 3, "--tool") * MM, model.tool[3:]])
+        if tool is not None:
+            model = model.with_tool(np.r_[parse_floats(tool, 3, "--tool") * MM, model.tool[3:]])
         abc = DEFAULT_ORIENTATION_RAD if orientation is None else \
             parse_floats(orientation, 3, "--orientation") * DEG
+        if plane not in PLANES:
+            raise InputError(f"--plane {plane}: unknown; choose one of {', '.join(PLANES)}")
+        if not 0.0 < fraction < 0.5:
+            raise InputError(f"--fraction {fraction}: give a share of the diagonal in (0, 0.5); "
+                             "ISO uses 0.10 ± 0.02")
         if auto == (cube_center is not None or cube_edge is not None):
             raise InputError("give either --cube-center and --cube-edge, or --auto")
         if auto:

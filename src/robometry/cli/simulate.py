@@ -35,17 +35,19 @@ def register(app: typer.Typer) -> None:
         cycles: int = typer.Option(30, "--cycles", min=2, help="Cycles per pose (ISO: 30)."),
         errors: str = typer.Option("paper", "--errors",
                                    help="'paper', 'none' or an error table file."),
-        tool: str = typer.Option("0,0,0", "--tool", help="Measuring point x,y,z [mm]."),
+        tool: str | None = typer.Option(
+            None, "--tool", help="Measuring point x,y,z [mm] (default: the robot file's)."),
         load_kg: float | None = typer.Option(None, "--load-kg",
                                              help="Test load (default: rated load)."),
         cg: str = typer.Option("0,0,0", "--cg", help="Load CG offset x,y,z [mm], flange frame."),
         noise: bool = typer.Option(True, "--noise/--no-noise",
                                    help="Laser-tracker noise ±(15 µm + 6 µm/m), k = 2."),
-        seed: int = typer.Option(1, "--seed", help="Random seed."),
+        seed: int = typer.Option(1, "--seed", min=0, help="Random seed."),
     ) -> None:
         """Simulate a pose test: one robot drawn with all errors, measured by a tracker."""
         model = load_robot(robot)
-        model = model.with_tool(np.r_[parse_floats(tool, 3, "--tool") * MM, model.tool[3:]])
+        if tool is not None:
+            model = model.with_tool(np.r_[parse_floats(tool, 3, "--tool") * MM, model.tool[3:]])
         table = read_commands(commands)
         names = tuple(str(n) for n in table.pose)
         if table.abc is None:

@@ -24,11 +24,12 @@ def register(app: typer.Typer) -> None:
             None, "--robot", help="abb-irb1410 (default), ur5, kuka-kr240 or a robot file."),
         config: Path | None = typer.Option(None, "--config", help="Study configuration TOML."),
         out: Path = typer.Option(Path("robometry-study"), "--out", help="Report folder."),
-        seed: int | None = typer.Option(None, "--seed", help="Random seed (default 1)."),
+        seed: int | None = typer.Option(None, "--seed", min=0, help="Random seed (default 1)."),
     ) -> None:
         """Run the whole sensitivity study and write DIR/index.html with CSV and JSON."""
-        from robometry.report.html import write_report  # matplotlib/plotly load lazily
+        from robometry.report.html import check_report_folder, write_report  # lazy: plotly
 
+        check_report_folder(out)  # before the work, not after it
         if config is not None:
             cfg = load_config(config)
             updates: dict[str, object] = {}

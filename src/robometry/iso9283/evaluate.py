@@ -20,9 +20,7 @@ import csv
 import io
 import json
 import math
-import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +31,7 @@ import pandas as pd  # type: ignore[import-untyped]  # pandas ships no stubs her
 from numpy.typing import ArrayLike, NDArray
 
 from robometry.errors import InputError
+from robometry.files import atomic_output, prepare_output
 from robometry.iso9283.measurement import (
     PoseTable,
     group_codes,
@@ -989,7 +988,9 @@ def write_pose_plots(report: EvaluationReport, folder: str | Path) -> list[Path]
     from matplotlib.figure import Figure
 
     out_dir = Path(folder)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--plots {folder}: is a file, not a folder; give a folder")
+    prepare_output(out_dir / "plot.png", "--plots")
     written: list[Path] = []
     used: set[str] = set()
     circle = np.linspace(0.0, 2.0 * np.pi, 181)
@@ -1020,13 +1021,7 @@ def write_pose_plots(report: EvaluationReport, folder: str | Path) -> list[Path]
             ax.grid(True, alpha=0.3)
         fig.axes[0].legend(fontsize="small", loc="best")
         target = out_dir / f"{stem}.png"
-        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{stem}.", suffix=".png.tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fig.savefig(fh, format="png", dpi=110)
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_output(target, "--plots") as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
         written.append(target)
     return written

@@ -11,7 +11,6 @@ import csv
 import html
 import io
 import json
-import os
 import shutil
 import tempfile
 from dataclasses import dataclass, field
@@ -25,6 +24,8 @@ from robometry import __version__
 from robometry.analysis.montecarlo import monte_carlo_json
 from robometry.analysis.sensitivity import MRAD, sensitivity_json
 from robometry.analysis.workspace import map_patterns
+from robometry.errors import InputError
+from robometry.files import prepare_output, replace_folder
 from robometry.report import figures
 from robometry.spatial import DEG, MM, FloatArray
 from robometry.study.pipeline import VALIDATION_LOAD_KG, StudyResult
@@ -34,11 +35,17 @@ Cell = tuple[str, str, object]  # (text, css class, raw value for CSV)
 
 @dataclass(frozen=True)
 class ReportTable:
-    """A table shown on the page and written as CSV (raw values, no markup)."""
+    """A table shown on the page and written as CSV (raw values, no markup).
+
+    ``unit`` is added to the CSV headers of the value columns (the page states it in
+    the section title); a cell's raw value may be a tuple (value, p5, p95), written as
+    three CSV columns.
+    """
 
     name: str
     columns: list[str]
     rows: list[list[Cell]] = field(default_factory=list)
+    unit: str = ""
 
     def html(self) -> str:
         head = "".join(f"<th class='{'name' if i == 0 else ''}'>{html.escape(c)}</th>"
@@ -50,12 +57,27 @@ class ReportTable:
                 f"<tbody>{body}</tbody></table></div>")
 
     def csv(self) -> str:
+        banded = any(isinstance(raw, tuple) for row in self.rows for _, _, raw in row)
+        head: list[str] = []
+        for i, c in enumerate(self.columns):
+            label = c if not self.unit or self._is_label(i) else f"{c} [{self.unit}]"
+            head += [label, f"{label} 5 %", f"{label} 95 %"] if banded and \
+                not self._is_label(i) else [label]
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(self.columns)
+        w.writerow(head)
         for row in self.rows:
-            w.writerow(["" if raw is None else raw for _, _, raw in row])
+            out: list[object] = []
+            for i, (_, _, raw) in enumerate(row):
+                if banded and not self._is_label(i):
+                    out += list(raw) if isinstance(raw, tuple) else [raw, "", ""]
+                else:
+                    out.append(raw)
+            w.writerow(["" if v is None else v for v in out])
         return buf.getvalue()
+
+    def _is_label(self, column: int) -> bool:
+        return all(cls == "name" for _, cls, _ in (row[column] for row in self.rows))
 
 
 def _name(text: str) -> Cell:
@@ -67,10 +89,12 @@ def _value(v: float, scale: float, threshold: float, digits: int = 3,
     if not np.isfinite(v):
         return ("/", "struct", None)
     text = f"{v / scale:.{digits}f}"
+    raw: object = round(v / scale, 9)
     if band is not None:
         lo, hi = band[0] / scale, band[1] / scale
         text += f"<br><span class='key'>{lo:.{digits}f}–{hi:.{digits}f}</span>"
-    return (text, "" if v >= threshold else "undet", round(v / scale, 9))
+        raw = (raw, round(lo, 9), round(hi, 9))
+    return (text, "" if v >= threshold else "undet", raw)
 
 
 def _plain(v: float, fmt: str = "{:.3f}") -> Cell:
@@ -83,7 +107,7 @@ def _plain(v: float, fmt: str = "{:.3f}") -> Cell:
 def _matrix(name: str, values: FloatArray, points: tuple[str, ...], params: tuple[str, ...],
             scale: float, threshold: float, band: tuple[FloatArray, FloatArray] | None = None
             ) -> ReportTable:
-    t = ReportTable(name, ["point", *params])
+    t = ReportTable(name, ["point", *params], unit="mm" if scale == MM else "mrad")
     for i, p in enumerate(points):
         cells = [_value(values[i, j], scale, threshold,
                         band=None if band is None else (band[0][i, j], band[1][i, j]))
@@ -93,13 +117,16 @@ def _matrix(name: str, values: FloatArray, points: tuple[str, ...], params: tupl
 
 
 def _components(name: str, values: FloatArray, points: tuple[str, ...],
-                params: tuple[str, ...], scale: float, threshold: float) -> ReportTable:
+                params: tuple[str, ...], scale: float, threshold: float,
+                band: tuple[FloatArray, FloatArray] | None = None) -> ReportTable:
     """(points, params, 3) → rows per (point, component) for a, b, c."""
-    t = ReportTable(name, ["point", "angle", *params])
+    t = ReportTable(name, ["point", "angle", *params], unit="mm" if scale == MM else "mrad")
     for i, p in enumerate(points):
         for m, c in enumerate("abc"):
-            t.rows.append([_name(p), _name(c), *(_value(values[i, j, m], scale, threshold)
-                                                 for j in range(len(params)))])
+            t.rows.append([_name(p), _name(c), *(
+                _value(values[i, j, m], scale, threshold,
+                       band=None if band is None else (band[0][i, j, m], band[1][i, j, m]))
+                for j in range(len(params)))])
     return t
 
 
@@ -134,7 +161,8 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
             "positioning_repeatability", pr.mean[:, cols], s.points, theta, MM, thr,
             (pr.p5[:, cols], pr.p95[:, cols]))
         t["orientation_repeatability"] = _components(
-            "orientation_repeatability", orr.mean[:, cols], s.points, theta, MRAD, othr)
+            "orientation_repeatability", orr.mean[:, cols], s.points, theta, MRAD, othr,
+            (orr.p5[:, cols], orr.p95[:, cols]))
     if s.stiffness_positioning_accuracy is not None and \
             s.stiffness_orientation_accuracy is not None:
         ks = tuple(f"k{i + 1}" for i in range(s.stiffness_positioning_accuracy.shape[1]))
@@ -147,7 +175,8 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
     if r.monte_carlo is not None:
         mc = r.monte_carlo
         m = ReportTable("combined_monte_carlo", ["point", "AP_P mean [mm]", "AP_P 5 % [mm]",
-                                                 "AP_P 95 % [mm]", "P(AP_P > threshold)",
+                                                 "AP_P 95 % [mm]",
+                                                 f"P(AP_P > {thr / MM:g} mm)",
                                                  "RP_l mean [mm]", "RP_l 5 % [mm]",
                                                  "RP_l 95 % [mm]"])
         for i, p in enumerate(mc.points):
@@ -317,9 +346,12 @@ def _summary(r: StudyResult, tables: dict[str, ReportTable]) -> list[str]:
         lines.append(f"Error inputs made on a virtual robot, not measured: {', '.join(simulated)} "
                      "(see Settings and sources); replace them with your own calibration.")
     if s.stiffness_positioning_accuracy is not None:
-        best = np.max(np.nan_to_num(s.stiffness_positioning_accuracy, nan=-1.0), axis=0)
-        order = [f"k{i + 1}" for i in np.argsort(-best)[:2]]
-        lines.append(f"Stiffness errors that the accuracy test reveals best: {', '.join(order)}.")
+        k = s.stiffness_positioning_accuracy
+        tested = [i for i in range(k.shape[1]) if np.all(np.isfinite(k[:, i]))]
+        order = sorted(tested, key=lambda i: -float(np.max(k[:, i])))[:2]
+        if order:
+            names = ", ".join(f"k{i + 1} ({np.max(k[:, i]) / MM:.3f} mm)" for i in order)
+            lines.append(f"Stiffness errors that the accuracy test reveals best: {names}.")
     if r.validation is not None:
         inc = r.validation.increase_percent
         lines.append(f"On {len(inc)} simulated robots the 7-point arc reports a mean AP_P "
@@ -330,10 +362,28 @@ def _summary(r: StudyResult, tables: dict[str, ReportTable]) -> list[str]:
     return lines
 
 
-def write_report(r: StudyResult, out_dir: str | Path) -> Path:
-    """Write index.html, tables/*.csv and study.json into ``out_dir`` (replaced whole)."""
+REPORT_MARKER = "study.json"
+"""The file that marks a folder as a robometry study report (so it may be replaced)."""
+
+
+def check_report_folder(out_dir: str | Path) -> Path:
+    """The report folder, checked before any work: a new folder or an earlier report."""
     target = Path(out_dir)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.name in ("", ".", ".."):
+        target = target.resolve()
+    if target.exists() and not (target.is_dir() and (target / REPORT_MARKER).is_file()):
+        raise InputError(f"--out {out_dir}: exists and is not an earlier robometry report "
+                         f"(no {REPORT_MARKER} in it); give a new folder — nothing there is "
+                         "ever overwritten")
+    if not target.exists():
+        prepare_output(target, "--out")  # checks the path and creates the parent folder
+    return target
+
+
+def write_report(r: StudyResult, out_dir: str | Path) -> Path:
+    """Write index.html, tables/*.csv and study.json into ``out_dir``: a new folder, or
+    an earlier report, which is replaced whole; anything else is refused."""
+    target = check_report_folder(out_dir)
     cfg = r.setup.config
     thr = cfg.sensitivity.threshold_mm
     tables = build_tables(r)
@@ -407,14 +457,7 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
         for t in tables.values():
             (tmp / "tables" / f"{t.name}.csv").write_text(t.csv(), encoding="utf-8")
         write_map_csv(r, tmp / "tables" / "workspace_map.csv")
-        os.chmod(tmp, 0o755)
-        old = None
-        if target.exists():
-            old = target.with_name(f".{target.name}.old-{os.getpid()}")
-            os.replace(target, old)
-        os.replace(tmp, target)
-        if old is not None:
-            shutil.rmtree(old)
+        replace_folder(tmp, target, REPORT_MARKER)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
