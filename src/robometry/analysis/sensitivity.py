@@ -10,9 +10,14 @@ JSON, "/" in tables), not computed zeros:
 
 * repeatability vs d, a, alpha (and beta, base, tool): joint errors only enter
   through the joint angles, so only the theta columns carry values (paper Table 8);
-* orientation accuracy vs d and a: lengths cannot rotate the tool (Table 9);
+* orientation accuracy vs d and a (and base/tool x, y, z): lengths cannot rotate the
+  tool (Table 9);
 * orientation repeatability vs d, a, alpha (Table 10);
 * stiffness of a joint whose axis is parallel to gravity in every configuration (Table 11).
+
+Entries without an error to apply (no σ given for a parameter, a joint of unknown
+stiffness) are NaN too; :attr:`SensitivityResult.structural_zeros` and
+:attr:`SensitivityResult.no_error_given` tell the two apart.
 """
 
 from __future__ import annotations
@@ -25,7 +30,13 @@ from robometry.iso9283.evaluate import evaluate_pose_arrays
 from robometry.kinematics.fk import joint_axes
 from robometry.kinematics.jacobian import identification_jacobian
 from robometry.robot.model import RobotModel
-from robometry.simulation.errors import ErrorModel, JointRepeatability, TrackerNoise
+from robometry.simulation.errors import (
+    ErrorModel,
+    JointRepeatability,
+    TrackerNoise,
+    parameter_is_angle,
+    parameter_unit,
+)
 from robometry.simulation.virtual_robot import VirtualRobot
 from robometry.spatial import MM, FloatArray, abc_from_rot, abc_rate_matrix
 from robometry.stiffness import STANDARD_GRAVITY_M_S2, Payload
@@ -56,9 +67,13 @@ class Band:
 
 @dataclass(frozen=True)
 class SensitivityResult:
-    """Sensitivity matrices, SI units, NaN for structural zeros.
+    """Sensitivity matrices, SI units, NaN for structural zeros and where no error was
+    given.
 
     Shapes: k points × P kinematic parameters × (3 for a, b, c); stiffness k × n.
+    ``structural_zeros``: per test (``"orientation_accuracy"``, …), the parameters the
+    test cannot respond to; ``no_error_given``: parameters (and stiffnesses ``k{i}``)
+    left out because their error is not given or their stiffness is unknown.
     """
 
     points: tuple[str, ...]
@@ -74,6 +89,8 @@ class SensitivityResult:
     stiffness_orientation_accuracy: FloatArray | None  # (k, n, 3) [rad]
     stiffness_errors: FloatArray | None  # (n,) [N·m/rad]
     settings: dict[str, object] = field(default_factory=dict)
+    structural_zeros: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    no_error_given: tuple[str, ...] = ()
 
 
 def _accuracy(positions: FloatArray, angles: FloatArray, T_command: FloatArray
@@ -115,6 +132,8 @@ def sensitivity(
 
     ``tracker`` adds laser-tracker noise to every simulated measurement (off by
     default, as in the paper, so that the matrices show the model errors alone).
+    Without it the accuracy tests are noise-free, every cycle attains the same pose,
+    so they simulate 2 cycles instead of ``n_cycles`` (the same numbers).
     """
     k = len(point_names)
     nominal = VirtualRobot(model, model, payload)
@@ -124,6 +143,9 @@ def sensitivity(
     names = model.parameter_names
     sigma = np.array([errors.kinematic.get(p, np.nan) for p in parameters])
     P = len(parameters)
+    acc_cycles = n_cycles if tracker is not None else min(n_cycles, 2)
+    structural: dict[str, tuple[str, ...]] = {}
+    missing = [p for p, s in zip(parameters, sigma, strict=True) if not np.isfinite(s)]
 
     # --- kinematic accuracy: perturbation and first order --------------------------
     pos_acc = np.full((k, P), np.nan)
@@ -134,7 +156,8 @@ def sensitivity(
         v = v0.copy()
         v[names.index(name)] += s
         robot = VirtualRobot(model, model.with_kinematic_vector(v), payload)
-        T = robot.attained_poses(np.broadcast_to(q_cmd[:, None, :], (k, n_cycles, model.n_joints)))
+        T = robot.attained_poses(np.broadcast_to(q_cmd[:, None, :],
+                                                 (k, acc_cycles, model.n_joints)))
         pos_acc[:, j], ori_acc[:, j] = _accuracy(*_measured(T, tracker, rng), T_command)
     J = identification_jacobian(model, q_ref)  # (k, 6, all)
     cols = [names.index(p) for p in parameters]
@@ -143,9 +166,11 @@ def sensitivity(
     E = abc_rate_matrix(abc_from_rot(T_command[:, :3, :3]))  # (k, 3, 3)
     ori_first = np.abs(np.linalg.solve(E, d[:, 3:, :])).transpose(0, 2, 1)
     base = [p.rstrip("0123456789") for p in parameters]
-    length = np.array([b in ("d", "a") for b in base])
+    length = np.array([not parameter_is_angle(p) for p in parameters], dtype=bool)
     ori_acc[:, length] = np.nan
     ori_first[:, length] = np.nan
+    structural["orientation_accuracy"] = structural["orientation_accuracy_first_order"] = \
+        tuple(p for p, is_len in zip(parameters, length, strict=True) if is_len)
 
     # --- kinematic repeatability: Monte Carlo, joint by joint ----------------------
     pos_rep = ori_rep = None
@@ -170,6 +195,8 @@ def sensitivity(
             rp_l[:, :, j] = r.RP_l
             rp_abc[:, :, j] = r.RP_abc
         pos_rep, ori_rep = Band.of(rp_l), Band.of(rp_abc)
+        structural["positioning_repeatability"] = structural["orientation_repeatability"] = \
+            tuple(p for p, b in zip(parameters, base, strict=True) if b != "theta")
 
     # --- stiffness accuracy -------------------------------------------------------
     st_pos = st_ori = None
@@ -179,13 +206,18 @@ def sensitivity(
         st_pos = np.full((k, n), np.nan)
         st_ori = np.full((k, n, 3), np.nan)
         parallel = joint_parallel_to_gravity(model)
+        structural["stiffness_positioning_accuracy"] = \
+            structural["stiffness_orientation_accuracy"] = \
+            tuple(f"k{i + 1}" for i in range(n) if parallel[i])
+        known = np.isfinite(k_std) & np.isfinite(model.stiffness)
+        missing += [f"k{i + 1}" for i in range(n) if not known[i]]
         for i in range(n):
-            if parallel[i] or not (np.isfinite(k_std[i]) and np.isfinite(model.stiffness[i])):
+            if parallel[i] or not known[i]:
                 continue
             stiffness = model.stiffness.copy()
             stiffness[i] += k_std[i]
             robot = VirtualRobot(model, model.with_stiffness(stiffness), payload)
-            T = robot.attained_poses(np.broadcast_to(q_cmd[:, None, :], (k, n_cycles, n)))
+            T = robot.attained_poses(np.broadcast_to(q_cmd[:, None, :], (k, acc_cycles, n)))
             st_pos[:, i], st_ori[:, i] = _accuracy(*_measured(T, tracker, rng), T_command)
 
     return SensitivityResult(
@@ -203,6 +235,7 @@ def sensitivity(
                       "mpe_constant_m": tracker.mpe_constant_m,
                       "mpe_per_metre": tracker.mpe_per_metre, "coverage_k": tracker.coverage_k},
                   "sources": dict(errors.sources)},
+        structural_zeros=structural, no_error_given=tuple(missing),
     )
 
 
@@ -257,13 +290,15 @@ def sensitivity_json(
         "threshold_mm": threshold_m / MM,
         "orientation_threshold_mrad": orientation_threshold_rad / MRAD,
         "points": list(r.points),
-        "errors": {"kinematic": {p: _num(v, MRAD if p.rstrip("0123456789") in
-                                         ("theta", "alpha", "beta") else MM)
+        "errors": {"kinematic": {p: _num(v, parameter_unit(p)[1])
                                  for p, v in r.errors.items()}},
         "kinematic": kin,
         "settings": r.settings,
-        "notes": {"null": "structural zero (the test cannot respond to this parameter) or "
-                          "no error given for it",
+        "notes": {"null": "structural zero (the test cannot respond to this parameter: "
+                          "see structural_zeros) or no error given for it (see "
+                          "no_error_given)",
+                  "structural_zeros": {t: list(ps) for t, ps in r.structural_zeros.items()},
+                  "no_error_given": list(r.no_error_given),
                   "repeatability": "Monte Carlo over seeded repetitions: mean and 5-95 % band"},
     }
     if r.stiffness_positioning_accuracy is not None and r.stiffness_orientation_accuracy \
@@ -283,24 +318,31 @@ def sensitivity_rows(
     orientation_threshold_rad: float = DEFAULT_ORIENTATION_THRESHOLD_RAD,
 ) -> list[dict[str, object]]:
     """Tidy rows (test, point, parameter, component, value, p5, p95, detectable,
-    structural_zero) in mm / mrad, for CSV."""
+    structural_zero, reason) in mm / mrad, for CSV. ``reason`` says why a value is
+    missing: ``"structural zero"`` (the test cannot respond to the parameter) or ``"no
+    error given"`` (no σ for it, or its stiffness is unknown); ``""`` for values."""
     rows: list[dict[str, object]] = []
 
     def add(test: str, values: FloatArray, names: tuple[str, ...], scale: float,
             thr: float, band: Band | None = None) -> None:
         comps = ("P",) if values.ndim == 2 else ("a", "b", "c")
+        zero = set(r.structural_zeros.get(test, ()))
         for i, p in enumerate(r.points):
             for j, n in enumerate(names):
                 for m, comp in enumerate(comps):
                     idx = (i, j) if values.ndim == 2 else (i, j, m)
                     v = values[idx]
+                    structural = n in zero
+                    reason = "structural zero" if structural else (
+                        "" if np.isfinite(v) else "no error given")
                     rows.append({
                         "test": test, "point": p, "parameter": n, "component": comp,
                         "value": _num(v, scale),
                         "p5": None if band is None else _num(band.p5[idx], scale),
                         "p95": None if band is None else _num(band.p95[idx], scale),
                         "detectable": None if not np.isfinite(v) else bool(v >= thr),
-                        "structural_zero": not np.isfinite(v),
+                        "structural_zero": structural,
+                        "reason": reason,
                     })
 
     add("positioning_accuracy", r.positioning_accuracy, r.parameters, MM, threshold_m)

@@ -21,6 +21,7 @@ how to fix them. The files are only read, never changed. Internally everything i
 from __future__ import annotations
 
 import csv
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -260,6 +261,40 @@ def read_header(path: str | Path) -> list[str]:
     return header
 
 
+def _too_many_fields(path: Path, n: int) -> InputError | None:
+    """The error for the first line of ``path`` with more than ``n`` fields, if any."""
+    with path.open(newline="", encoding="utf-8-sig") as fh:
+        reader = csv.reader(fh)
+        for row in reader:
+            if len(row) > n:
+                return InputError(
+                    f"{_where(path, reader.line_num)}: {len(row)} fields, but the header "
+                    f"names {n} columns; remove the extra fields (a trailing comma or an "
+                    "unquoted comma in a value?) or name the column in the header.")
+    return None
+
+
+def _read_csv(path: Path, names: list[str], dtype: Any, kw: dict[str, Any]) -> Any:
+    """``pd.read_csv`` with the header replaced by ``names`` and no implicit index: a
+    line with more fields than the header is an error naming that line (pandas would
+    otherwise use the first column as the index when every line has one field more, or
+    drop the extra fields)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message="Length of header or names",
+                                    category=pd.errors.ParserWarning)
+            return pd.read_csv(path, dtype=dtype, header=0, names=names, index_col=False,
+                               **kw)
+    except (pd.errors.ParserWarning, pd.errors.ParserError) as exc:
+        too_many = _too_many_fields(path, len(names))
+        if too_many is not None:
+            raise too_many from None
+        if isinstance(exc, pd.errors.ParserWarning):
+            raise InputError(f"{path}: the number of fields does not match the header "
+                             f"({exc}); give every line one field per column.") from None
+        raise
+
+
 def _read_frame(path: Path, cols: list[_Column]) -> tuple[Any, IntArray]:
     """The file as a DataFrame with numeric columns parsed, and each row's line number.
 
@@ -274,7 +309,7 @@ def _read_frame(path: Path, cols: list[_Column]) -> tuple[Any, IntArray]:
                               skipinitialspace=True, encoding="utf-8-sig")
     names = [c.header for c in cols]
     try:
-        df = pd.read_csv(path, dtype=dtypes, header=0, names=names, **kw)
+        df = _read_csv(path, names, dtypes, kw)
     except ValueError:
         df = None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
@@ -291,7 +326,7 @@ def _read_frame(path: Path, cols: list[_Column]) -> tuple[Any, IntArray]:
                                      f"{str(float(df[c.header].iloc[i]))!r}; give a finite number.")
         return df, lines
     try:
-        df = pd.read_csv(path, dtype=str, header=0, names=names, **kw)
+        df = _read_csv(path, names, str, kw)
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot parse the CSV ({str(exc).strip()}); check the "
                          "quoting and the number of fields on that line.") from exc

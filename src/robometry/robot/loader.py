@@ -74,6 +74,9 @@ def load_robot(name_or_path: str | Path) -> RobotModel:
     path = Path(text)
     if path.is_file():
         return _load_file(path)
+    if path.exists():
+        raise ModelError(f"{path}: not a robot file (a directory?); give a built-in robot "
+                         f"({', '.join(builtin_robots())}) or the path of a robot TOML file")
     raise ModelError(
         f"robot '{text}' is neither a built-in robot ({', '.join(builtin_robots())}) "
         "nor an existing robot file"
@@ -132,8 +135,11 @@ def _unit(units: dict[str, Any], key: str, table: dict[str, float], probs: _Prob
     if key not in units:
         probs.add(f"units.{key}", f"not stated; add {key} = \"{next(iter(table))}\" to [units]")
         return 1.0
-    if units[key] not in table:
-        probs.add(f"units.{key}", f"unknown unit {units[key]!r}; use one of {', '.join(table)}")
+    value = units[key]
+    if not isinstance(value, str) or value not in table:
+        what = "unknown unit" if isinstance(value, str) else "must be a unit name as text, got"
+        probs.add(f"units.{key}", f"{what} {value!r}; use one of {', '.join(table)}, e.g. "
+                  f"{key} = \"{next(iter(table))}\"")
         return 1.0
     return table[units[key]]
 
@@ -144,8 +150,12 @@ def _load_file(path: Path) -> RobotModel:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path}: not valid TOML ({exc}); fix the syntax there") from None
+    except UnicodeDecodeError:
+        raise ModelError(f"{path}: not a text file (not UTF-8); give a robot file in TOML") \
+            from None
     except OSError as exc:
-        raise ModelError(f"{path}: cannot be read ({exc.strerror})") from None
+        raise ModelError(f"{path}: cannot be read ({exc.strerror or exc}); give a readable "
+                         "robot file") from None
     return parse_robot(doc, probs)
 
 

@@ -94,6 +94,19 @@ def _builtin_path(robot: str) -> Path:
     return Path(str(resources.files("robometry.simulation") / "data" / f"{robot}.toml"))
 
 
+def parameter_is_angle(name: str) -> bool:
+    """Whether kinematic parameter ``name`` is an angle: ``theta{i}``, ``alpha{i}``,
+    ``beta{i}``, ``base.rx`` … ``base.rz``, ``tool.rx`` … ``tool.rz``; the others
+    (``d{i}``, ``a{i}``, ``base.x`` … ``tool.z``) are lengths."""
+    return name.split(".")[-1].rstrip("0123456789") in ANGULAR_PARAMETERS
+
+
+def parameter_unit(name: str) -> tuple[str, float]:
+    """File unit of kinematic parameter ``name`` and its size in SI: ``("mrad", 1e-3)``
+    for angles, ``("mm", 1e-3)`` for lengths (see :func:`parameter_is_angle`)."""
+    return ("mrad", MRAD) if parameter_is_angle(name) else ("mm", MM)
+
+
 def load_errors(source: str | Path, model: RobotModel) -> ErrorModel:
     """Error inputs for ``model``: ``"paper"`` (the built-in data of this robot, paper
     Tables 3–5 for the ABB IRB 1410) or a path to an error TOML file."""
@@ -107,77 +120,117 @@ def load_errors(source: str | Path, model: RobotModel) -> ErrorModel:
     else:
         path = Path(source)
         if not path.is_file():
-            raise InputError(f"error table '{source}' does not exist; give 'paper' or a file")
+            raise InputError(f"error table '{source}' does not exist or is not a file; give "
+                             "'paper' or the path of an error table file")
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
+        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax there") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file (not UTF-8); give an error table in "
+                         "TOML") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror or exc}); give a readable "
+                         "error table file") from None
     return parse_errors(doc, model, path)
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def parse_errors(doc: dict[str, Any], model: RobotModel, path: Path) -> ErrorModel:
-    """Validate an error document against ``model`` and convert it to SI units."""
+    """Validate an error document against ``model`` and convert it to SI units.
+
+    Every problem found is reported, each on its own line naming the file and field."""
     problems: list[str] = []
 
     def bad(where: str, what: str) -> None:
         problems.append(f"{path}: {where}: {what}")
 
+    def table(key: str, example: str) -> dict[str, Any] | None:
+        """``doc[key]`` when it is a table; None (with a problem) when it is not."""
+        if key not in doc:
+            return None
+        value = doc[key]
+        if not isinstance(value, dict):
+            bad(key, f"must be a table ([{key}] with {example}), got {value!r}")
+            return None
+        return value
+
     if doc.get("format") != FORMAT:
-        bad("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
-    units = doc.get("units", {})
-    L = _LENGTH.get(units.get("length", ""), math.nan)
-    A = _ANGLE.get(units.get("angle", ""), math.nan)
-    if not math.isfinite(L):
-        bad("units.length", f"state it as one of {', '.join(_LENGTH)}")
-    if not math.isfinite(A):
-        bad("units.angle", f"state it as one of {', '.join(_ANGLE)}")
+        bad("format", f"expected {FORMAT!r}, got {doc.get('format')!r}; add "
+            f"format = \"{FORMAT}\"")
+    units = table("units", 'length = "mm" and angle = "mrad"')
+    if "units" not in doc:
+        bad("units", 'missing; state the units, e.g. [units] length = "mm", angle = "mrad"')
+
+    def unit(key: str, known: dict[str, float]) -> float:
+        if units is None:
+            return math.nan
+        value = units.get(key)
+        if not isinstance(value, str) or value not in known:
+            bad(f"units.{key}", f"got {value!r}; state it as one of {', '.join(known)}, "
+                f"e.g. {key} = \"{next(iter(known))}\" in [units]")
+            return math.nan
+        return known[value]
+
+    L = unit("length", _LENGTH)
+    A = unit("angle", _ANGLE)
     n = model.n_joints
     kinematic: dict[str, float] = {}
-    for name, value in doc.get("kinematic", {}).items():
+    for name, value in (table("kinematic", "parameter = standard deviation") or {}).items():
         if name not in model.parameter_names:
             bad(f"kinematic.{name}", "not a parameter of this robot; known: "
                 f"{', '.join(model.parameter_names)}")
             continue
-        if isinstance(value, bool) or not isinstance(value, int | float) or not \
-                math.isfinite(value) or value < 0:
+        if not _is_number(value) or not math.isfinite(value) or value < 0:
             bad(f"kinematic.{name}", f"must be a standard deviation ≥ 0, got {value!r}")
             continue
-        base = name.split(".")[-1].rstrip("0123456789")
-        kinematic[name] = float(value) * (A if base in ANGULAR_PARAMETERS else L)
+        kinematic[name] = float(value) * (A if parameter_is_angle(name) else L)
 
-    def vector(table: dict[str, Any], key: str, where: str, allow_nan: bool) -> FloatArray:
-        v = table.get(key)
+    def vector(t: dict[str, Any], key: str, where: str, allow_nan: bool) -> FloatArray:
+        v = t.get(key)
         arr = np.array(v, dtype=np.float64) if isinstance(v, list) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in v) else None
+            _is_number(x) for x in v) else None
         if arr is None or arr.shape != (n,):
-            bad(f"{where}.{key}", f"must be a list of {n} numbers, got {v!r}")
+            bad(f"{where}.{key}", f"must be a list of {n} numbers (one per joint), got {v!r}")
             return np.full(n, np.nan)
         if np.any(arr[np.isfinite(arr)] < 0) or (not allow_nan and not np.all(np.isfinite(arr))):
             bad(f"{where}.{key}", f"values must be finite and ≥ 0, got {v!r}")
         return arr
 
     rep = None
-    if "repeatability" in doc:
-        t = doc["repeatability"]
+    t = table("repeatability", "mean = [...] and std = [...] per joint")
+    if t is not None:
         rep = JointRepeatability(vector(t, "mean", "repeatability", False) * A
                                  if "mean" in t else np.zeros(n),
                                  vector(t, "std", "repeatability", False) * A)
     k_std = None
-    if "stiffness" in doc:
-        t = doc["stiffness"]
+    t = table("stiffness", "std = [...] per joint or relative = 0.1")
+    if t is not None:
         if "relative" in t:
             rel = t["relative"]
-            if not isinstance(rel, int | float) or not 0 < rel < 1:
+            if not _is_number(rel) or not 0 < rel < 1:
                 bad("stiffness.relative", f"must be a fraction in (0, 1), got {rel!r}")
                 rel = math.nan
             k_std = model.stiffness * float(rel)
         else:
             k_std = vector(t, "std", "stiffness", True)
-    if doc.get("robot") not in (None, model.name):
-        bad("robot", f"table is for '{doc['robot']}', not '{model.name}'")
+    robot = doc.get("robot")
+    if robot is not None and not isinstance(robot, str):
+        bad("robot", f"must be the robot's name as text, got {robot!r}")
+    elif robot not in (None, model.name):
+        bad("robot", f"table is for '{robot}', not '{model.name}'; use a table made for "
+            f"'{model.name}'")
+    sources = table("sources", 'group = "where the values come from"') or {}
+    for key, value in sources.items():
+        if not isinstance(value, str):
+            bad(f"sources.{key}", f"must be text naming where the values come from, got "
+                f"{value!r}")
     if problems:
         raise InputError("\n".join(problems))
-    return ErrorModel(model.name, kinematic, rep, k_std, dict(doc.get("sources", {})))
+    return ErrorModel(model.name, kinematic, rep, k_std, {k: str(v) for k, v in sources.items()})
 
 
 def error_document(errors: ErrorModel, model: RobotModel) -> dict[str, Any]:
@@ -188,8 +241,7 @@ def error_document(errors: ErrorModel, model: RobotModel) -> dict[str, Any]:
                            "sources": dict(errors.sources)}
     kin = {}
     for name, value in errors.kinematic.items():
-        base = name.split(".")[-1].rstrip("0123456789")
-        kin[name] = value / (MRAD if base in ANGULAR_PARAMETERS else MM)
+        kin[name] = value / parameter_unit(name)[1]
     if kin:
         doc["kinematic"] = kin
     if errors.repeatability is not None:

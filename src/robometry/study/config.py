@@ -32,6 +32,8 @@ Example (every key optional but ``robot``)::
     map_configs = 2000               # random configurations of the workspace maps (paper: 2000)
     design_points = 7                # test points chosen by the design step
     validation_robots = 200          # drawn robots for the arc-vs-ISO validation
+    validation_load_kg = 4.23        # test load of the validation; default: the paper's
+                                     # 4.23 kg (rated load ≤ 5 kg), else the rated load
 """
 
 from __future__ import annotations
@@ -40,9 +42,17 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from robometry.errors import InputError
+from robometry.iso9283.geometry import PLANES
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -64,6 +74,14 @@ class PlanConfig(_Strict):
     fraction: Annotated[float, Field(gt=0, lt=0.5)] = 0.1
     auto_region_mm: Annotated[list[float], Field(min_length=6, max_length=6)] | None = None
     standard_edges: bool = False
+
+    @field_validator("plane")
+    @classmethod
+    def _known_plane(cls, value: str) -> str:
+        if value not in PLANES:
+            raise ValueError(f"unknown test plane {value!r}; choose one of "
+                             f"{', '.join(PLANES)}")
+        return value
 
     @model_validator(mode="after")
     def _one_way(self) -> PlanConfig:
@@ -115,13 +133,17 @@ class StudySteps(_Strict):
     map_configs: Annotated[int, Field(ge=10)] = 2000
     design_points: Annotated[int, Field(ge=1)] = 7
     validation_robots: Annotated[int, Field(ge=1)] = 200
+    validation_load_kg: Annotated[float, Field(ge=0)] | None = None
+    """Test load of the arc-vs-ISO validation [kg]. None: the paper's 4.23 kg (its arc
+    experiment, Sec. 5.4) for a robot whose rated load is 5 kg or less, else the
+    robot's rated load."""
 
 
 class StudyConfig(_Strict):
     """A whole study: robot, plan, load, errors and analysis settings."""
 
     robot: str = "abb-irb1410"
-    seed: int = 1
+    seed: Annotated[int, Field(ge=0)] = 1
     plan: PlanConfig = PlanConfig()
     load: LoadConfig = LoadConfig()
     errors: ErrorsConfig = ErrorsConfig()
@@ -154,7 +176,13 @@ def load_config(path: str | Path) -> StudyConfig:
     try:
         doc = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise InputError(f"configuration file {p} does not exist") from None
+        raise InputError(f"configuration file {p} does not exist; check the path") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a text file (not UTF-8); give a configuration file in "
+                         "TOML") from None
+    except OSError as exc:  # e.g. a directory, no permission
+        raise InputError(f"{p}: cannot be read ({exc.strerror or exc}); give a readable "
+                         "configuration file") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{p}: not valid TOML ({exc}); fix the syntax there") from None
     base = p.parent

@@ -31,6 +31,7 @@ from robometry.analysis.sensitivity import SensitivityResult, sensitivity
 from robometry.analysis.workspace import MapPattern, WorkspaceMap, map_patterns, workspace_map
 from robometry.iso9283.geometry import Cube
 from robometry.iso9283.plan import TestPlan, plan_arc
+from robometry.robot.model import RobotModel
 from robometry.simulation.errors import TrackerNoise
 from robometry.spatial import MM
 from robometry.stiffness import Payload
@@ -38,8 +39,11 @@ from robometry.study.config import StudyConfig
 from robometry.study.setup import StudySetup, setup_study
 
 STEPS = ("plan", "sensitivity", "monte carlo", "workspace map", "design", "validation")
-VALIDATION_LOAD_KG = 4.23
-"""Test load of the paper's arc experiment (Sec. 5.4)."""
+PAPER_VALIDATION_LOAD_KG = 4.23
+"""Test load of the paper's arc experiment (Sec. 5.4), on a 5 kg robot."""
+VALIDATION_LOAD_KG = PAPER_VALIDATION_LOAD_KG
+"""Deprecated alias of :data:`PAPER_VALIDATION_LOAD_KG`; the effective load of a study
+is :attr:`StudyResult.validation_load_kg` (see :func:`validation_load_kg`)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,18 @@ class StudyResult:
     design: DesignedPoints
     comparison: PointSetComparison
     validation: ArcValidation | None
+    validation_load_kg: float
+    """Test load of the arc-vs-ISO validation [kg] (see :func:`validation_load_kg`)."""
+
+
+def validation_load_kg(cfg: StudyConfig, model: RobotModel) -> float:
+    """The validation's test load [kg]: ``study.validation_load_kg`` when set; else the
+    paper's 4.23 kg (Sec. 5.4) for a robot rated 5 kg or less, else its rated load."""
+    if cfg.study.validation_load_kg is not None:
+        return float(cfg.study.validation_load_kg)
+    if model.rated_load_kg <= 5.0:
+        return PAPER_VALIDATION_LOAD_KG
+    return float(model.rated_load_kg)
 
 
 def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -> StudyResult:
@@ -122,14 +138,15 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -
 
     step("validation")
     validation = None
+    vload_kg = validation_load_kg(cfg, model)
     if errors.kinematic or errors.stiffness_std is not None:
-        vload = Payload(VALIDATION_LOAD_KG, load.cg_m)
+        vload = Payload(vload_kg, load.cg_m)
         validation = validate_arc(model, errors, rng["validation"], iso_poses=plan.poses,
                                   iso_names=plan.names, iso_q=plan.joints, arc_poses=arc.poses,
                                   arc_names=arc.names, arc_q=arc.joints, payload=vload,
                                   n_robots=cfg.study.validation_robots, n_cycles=s.cycles)
     return StudyResult(setup, arc, designed, sens, mc, wmap, patterns, design, comparison,
-                       validation)
+                       validation, vload_kg)
 
 
 def _cube_around(plan: TestPlan) -> Cube:
