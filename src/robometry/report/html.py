@@ -28,7 +28,7 @@ from robometry.errors import InputError
 from robometry.files import prepare_output, replace_folder
 from robometry.report import figures
 from robometry.spatial import DEG, MM, FloatArray
-from robometry.study.pipeline import VALIDATION_LOAD_KG, StudyResult
+from robometry.study.pipeline import PAPER_VALIDATION_LOAD_KG, StudyResult
 
 Cell = tuple[str, str, object]  # (text, css class, raw value for CSV)
 
@@ -322,7 +322,7 @@ def study_json(r: StudyResult) -> dict[str, object]:
         out["combined_monte_carlo"] = monte_carlo_json(r.monte_carlo)
     if r.validation is not None:
         inc = r.validation.increase_percent
-        out["validation"] = {"load_kg": VALIDATION_LOAD_KG, "robots": len(inc),
+        out["validation"] = {"load_kg": r.validation_load_kg, "robots": len(inc),
                              "mean_increase_percent": float(np.mean(inc)),
                              "increase_percent_p5_p50_p95":
                                  np.percentile(inc, [5, 50, 95]).tolist(),
@@ -445,7 +445,8 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
         validation_note="No errors given." if r.validation is None else
         f"{len(r.validation.increase_percent)} robots drawn from the error distributions, each "
         f"tested at the ISO points and at the arc ({cfg.sensitivity.cycles} cycles, "
-        f"{VALIDATION_LOAD_KG} kg load as in the paper).",
+        f"{r.validation_load_kg:g} kg load"
+        + (" as in the paper)." if r.validation_load_kg == PAPER_VALIDATION_LOAD_KG else ")."),
         interactive_map=_interactive_map(r), files=files,
     )
     tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}."))

@@ -41,9 +41,6 @@ from robometry.study.setup import StudySetup, setup_study
 STEPS = ("plan", "sensitivity", "monte carlo", "workspace map", "design", "validation")
 PAPER_VALIDATION_LOAD_KG = 4.23
 """Test load of the paper's arc experiment (Sec. 5.4), on a 5 kg robot."""
-VALIDATION_LOAD_KG = PAPER_VALIDATION_LOAD_KG
-"""Deprecated alias of :data:`PAPER_VALIDATION_LOAD_KG`; the effective load of a study
-is :attr:`StudyResult.validation_load_kg` (see :func:`validation_load_kg`)."""
 
 
 @dataclass(frozen=True)
