@@ -270,6 +270,14 @@ def _clip_cos(kap, slack):  # type: ignore[no-untyped-def]
 
 
 @njit(inline="always", fastmath={"contract"})
+def _stripped(Lt, Tk, Rtt, d6):  # type: ignore[no-untyped-def]
+    """The target with base, tool and row 1's head removed (12-tuple), and the point
+    d6 back along its z axis (the wrist centre, or frame 5's origin of a UR arm)."""
+    P = _mul(_mul(Lt, _start(Tk)), Rtt)
+    return P, P[9] - d6 * P[2], P[10] - d6 * P[5], P[11] - d6 * P[8]
+
+
+@njit(inline="always", fastmath={"contract"})
 def _in_plane(t1, px, py, pz, a2, d1, G):  # type: ignore[no-untyped-def]
     """sin, cos of t1 and the wrist point's coordinates (u0, u1) in the plane of the
     parallel axes: u = G^T (Rz(t1)^T p − d1 e_z − a2 e_x)."""
@@ -329,10 +337,7 @@ def ik_spherical(T, ref, L, Rt, G, M4, M5, M6, geo, sig, off, lo, hi,  # type: i
     n_ref = ref.shape[0]
     for k in range(T.shape[0]):
         kr = k if n_ref > 1 else 0
-        P = _mul(_mul(Lt, _start(T[k])), Rtt)
-        px = P[9] - d6 * P[2]
-        py = P[10] - d6 * P[5]
-        pz = P[11] - d6 * P[8]
+        P, px, py, pz = _stripped(Lt, T[k], Rtt, d6)
         ok1, cl1, psi1, del1 = _shoulder(px, py, pz, G, Cc, ref[kr, 0] + off[0], slack)
         if not ok1:
             _fail(q_out, code_out, k, 0, 8, CODE_SHOULDER)
@@ -418,10 +423,7 @@ def ik_ur(T, ref, L, Rt, G, M5, M6, geo, sig, off, lo, hi, check,  # type: ignor
     n_ref = ref.shape[0]
     for k in range(T.shape[0]):
         kr = k if n_ref > 1 else 0
-        P = _mul(_mul(Lt, _start(T[k])), Rtt)
-        px = P[9] - d6 * P[2]
-        py = P[10] - d6 * P[5]
-        pz = P[11] - d6 * P[8]
+        P, px, py, pz = _stripped(Lt, T[k], Rtt, d6)
         ok1, cl1, psi1, del1 = _shoulder(px, py, pz, G, Cc, ref[kr, 0] + off[0], slack)
         if not ok1:
             _fail(q_out, code_out, k, 0, 8, CODE_SHOULDER)
