@@ -6,6 +6,8 @@ errors best.
   (a workspace map) to maximise the worst detectability over the parameters: the
   detectability of parameter p by a set S is max_{i∈S} s_ip / threshold, and the
   set is grown greedily by the point that raises the smallest one most;
+* :func:`greedy_d_optimal` — K points maximising the determinant of the
+  identification information matrix (D-optimality, the calibration view);
 * :func:`compare_point_sets` — ISO P1–P5, the arc and the designed set side by side.
 """
 
@@ -17,6 +19,8 @@ import numpy as np
 
 from robometry.analysis.workspace import WorkspaceMap
 from robometry.errors import InputError
+from robometry.kinematics.jacobian import identification_jacobian
+from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray
 
 
@@ -41,15 +45,7 @@ def greedy_detectability(wmap: WorkspaceMap, k: int, threshold_m: float,
     all of them count."""
     if not 1 <= k <= len(wmap.q):
         raise InputError(f"number of designed points must lie in 1..{len(wmap.q)}, got {k}")
-    hopeless = set(undetectable_everywhere(wmap, threshold_m))
-    usable = [j for j, p in enumerate(wmap.parameters)
-              if np.all(np.isfinite(wmap.sensitivity[:, j])) and
-              (parameters is None or p in parameters)]
-    if not usable:
-        raise InputError("the map holds no parameter with a finite sensitivity: give error "
-                         "inputs (errors.kinematic or errors.stiffness)")
-    # When nothing is detectable anywhere, still pick the points that come closest.
-    cols = [j for j in usable if wmap.parameters[j] not in hopeless] or usable
+    cols = _objective_columns(wmap, threshold_m, parameters)
     S = wmap.sensitivity[:, cols] / threshold_m  # (N, P)
     best = np.zeros(len(cols))
     chosen: list[int] = []
@@ -65,6 +61,28 @@ def greedy_detectability(wmap: WorkspaceMap, k: int, threshold_m: float,
         worst.append(best.min())
     idx = tuple(chosen)
     return DesignedPoints(idx, wmap.q[list(idx)], wmap.positions[list(idx)], np.array(worst))
+
+
+def _objective_columns(wmap: WorkspaceMap, threshold_m: float,
+                       parameters: tuple[str, ...] | None = None) -> list[int]:
+    """Map columns a design is judged on: finite ones (and in ``parameters``), less those
+    undetectable everywhere — unless nothing is detectable, then all finite ones."""
+    hopeless = set(undetectable_everywhere(wmap, threshold_m))
+    usable = [j for j, p in enumerate(wmap.parameters)
+              if np.all(np.isfinite(wmap.sensitivity[:, j])) and
+              (parameters is None or p in parameters)]
+    if not usable:
+        raise InputError("the map holds no parameter with a finite sensitivity: give error "
+                         "inputs (errors.kinematic or errors.stiffness)")
+    return [j for j in usable if wmap.parameters[j] not in hopeless] or usable
+
+
+def _worst_ratios(wmap: WorkspaceMap, indices: list[int], threshold_m: float) -> FloatArray:
+    """Worst detectability ratio of the first 1, 2, … chosen points."""
+    cols = _objective_columns(wmap, threshold_m)
+    best = np.maximum.accumulate(wmap.sensitivity[np.ix_(indices, cols)], axis=0)
+    ratios: FloatArray = best.min(axis=1) / threshold_m
+    return ratios
 
 
 def undetectable_everywhere(wmap: WorkspaceMap, threshold_m: float) -> tuple[str, ...]:
@@ -104,3 +122,38 @@ def compare_point_sets(names: tuple[str, ...], sensitivities: list[FloatArray],
     keep = [j for j, p in enumerate(parameters) if p not in excluded]
     worst = np.nanmin(best[:, keep], axis=1) / threshold_m
     return PointSetComparison(names, parameters, best, detected, worst, excluded)
+
+
+def greedy_d_optimal(model: RobotModel, wmap: WorkspaceMap, sigma: dict[str, float], k: int,
+                     threshold_m: float, ridge: float = 1e-6) -> DesignedPoints:
+    """Choose ``k`` candidate configurations of the map, greedily, to maximise the
+    determinant of the information matrix M = Σ_i J_iᵀ J_i of the measured positions,
+    J_i the identification Jacobian's position rows with each parameter column scaled
+    by its standard deviation ``sigma`` (SI, by name): the D-optimal criterion of
+    calibration design (the volume of the parameters' confidence ellipsoid shrinks
+    fastest). Each step adds the candidate with the largest det(I₃ + J_i M⁻¹ J_iᵀ)
+    (matrix determinant lemma); ``ridge`` keeps M invertible while it is rank deficient
+    (redundant parameters). ``worst_ratio`` is filled from the map as in
+    :func:`greedy_detectability`, so that both designs compare on the same scale."""
+    if not 1 <= k <= len(wmap.q):
+        raise InputError(f"number of designed points must lie in 1..{len(wmap.q)}, got {k}")
+    names = [p for p in model.parameter_names if np.isfinite(sigma.get(p, np.nan))]
+    if not names:
+        raise InputError("D-optimal design needs kinematic error inputs (errors.kinematic)")
+    cols = [model.parameter_names.index(p) for p in names]
+    scale = np.array([sigma[p] for p in names])
+    J = identification_jacobian(model, wmap.q)[:, :3, cols] * scale  # (N, 3, P) [m]
+    J /= np.sqrt(np.mean(np.sum(J * J, axis=(1, 2))))  # unit mean size: ridge is relative
+    P = len(names)
+    M = ridge * np.eye(P)
+    chosen: list[int] = []
+    for _ in range(k):
+        Minv = np.linalg.inv(M)
+        S = np.eye(3) + np.einsum("nip,pq,njq->nij", J, Minv, J)
+        gain = np.linalg.slogdet(S)[1]
+        gain[chosen] = -np.inf
+        i = int(np.argmax(gain))
+        chosen.append(i)
+        M = M + J[i].T @ J[i]
+    return DesignedPoints(tuple(chosen), wmap.q[chosen], wmap.positions[chosen],
+                          _worst_ratios(wmap, chosen, threshold_m))

@@ -26,6 +26,7 @@ from robometry.analysis.sensitivity import MRAD, sensitivity_json
 from robometry.analysis.workspace import map_patterns
 from robometry.errors import InputError
 from robometry.files import prepare_output, replace_folder
+from robometry.iso9283.plan import TestPlan
 from robometry.report import figures
 from robometry.spatial import DEG, MM, FloatArray
 from robometry.study.pipeline import PAPER_VALIDATION_LOAD_KG, StudyResult
@@ -142,7 +143,7 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
     joints = [f"q{i + 1} [deg]" for i in range(r.setup.model.n_joints)]
     plan = ReportTable("plan", ["pose", "x [mm]", "y [mm]", "z [mm]", "a [deg]", "b [deg]",
                                 "c [deg]", *joints])
-    for tp in (r.setup.plan, r.arc, r.designed):
+    for tp in _plans(r):
         xyz = tp.xyzabc()
         for k, name in enumerate(tp.names):
             plan.rows.append([_name(name), *(_plain(x, "{:.2f}") for x in xyz[k, :3] / MM),
@@ -205,9 +206,14 @@ def build_tables(r: StudyResult) -> dict[str, ReportTable]:
                           *(_value(c.best_sensitivity[i, j], MM, thr)
                             for j in range(len(c.parameters)))])
     t["comparison"] = comp
-    des = ReportTable("designed_points", ["point", "worst ratio after adding it"])
-    for k, name in enumerate(r.designed.names):
-        des.rows.append([_name(name), _plain(r.design.worst_ratio[k], "{:.2f}")])
+    des = ReportTable("designed_points", ["point", "criterion",
+                                          "worst detectability ratio after adding it"])
+    for plan_, design in ((r.designed, r.design), (r.d_optimal, r.d_design)):
+        if plan_ is None or design is None:
+            continue
+        for k, name in enumerate(plan_.names):
+            des.rows.append([_name(name), _name(str(plan_.settings["criterion"])),
+                             _plain(design.worst_ratio[k], "{:.2f}")])
     t["designed"] = des
     if r.validation is not None:
         val = ReportTable("validation", ["point", "AP_P of the first drawn robot [mm]",
@@ -280,6 +286,11 @@ def _interactive_map(r: StudyResult) -> str:
     return html_text
 
 
+def _plans(r: StudyResult) -> list[TestPlan]:
+    """The test plan, the arc and the designed point sets of a study."""
+    return [p for p in (r.setup.plan, r.arc, r.designed, r.d_optimal) if p is not None]
+
+
 def write_map_csv(r: StudyResult, path: Path) -> None:
     """The whole workspace map: joints [deg], measuring point [mm] and the AP_P
     sensitivity to each parameter [mm] (empty: structural zero), one row per
@@ -304,8 +315,7 @@ def study_json(r: StudyResult) -> dict[str, object]:
         "config": cfg.model_dump(),
         "plan": {p.names[k]: {"x_mm": float(x[0] / MM), "y_mm": float(x[1] / MM),
                               "z_mm": float(x[2] / MM)}
-                 for p in (r.setup.plan, r.arc, r.designed)
-                 for k, x in enumerate(p.poses[:, :3, 3])},
+                 for p in _plans(r) for k, x in enumerate(p.poses[:, :3, 3])},
         "sensitivity": sensitivity_json(r.sensitivity, thr, othr),
         "map_patterns": [{"parameter": p.parameter, "mean_mm": p.mean_m / MM, "cv": p.cv,
                           "rho_axis": p.rho_axis, "rho_centre": p.rho_centre,
@@ -438,10 +448,12 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
         "the map with each geometric feature; 'uniform' when the coefficient of variation is "
         "below 5 %. The workspace centre is the base axis at shoulder height.",
         design_note=f"Seven points at 30° steps on a 180° arc above the cube, high and far "
-        f"(paper Sec. 5.4), and {len(r.designed.names)} points chosen from the map's "
+        f"(paper Sec. 5.4); {len(r.designed.names)} points D chosen from the map's "
         "configurations to maximise the worst detectability ratio (best AP_P over the set / "
-        "threshold) over the parameters that some point can detect. Left out as undetectable "
-        f"anywhere: {', '.join(r.comparison.excluded) or 'none'}.",
+        "threshold) over the parameters that some point can detect; and as many points O "
+        "maximising the determinant of the identification information matrix (D-optimal "
+        "calibration design, parameters scaled by their standard deviations). Left out as "
+        f"undetectable anywhere: {', '.join(r.comparison.excluded) or 'none'}.",
         validation_note="No errors given." if r.validation is None else
         f"{len(r.validation.increase_percent)} robots drawn from the error distributions, each "
         f"tested at the ISO points and at the arc ({cfg.sensitivity.cycles} cycles, "

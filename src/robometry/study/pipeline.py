@@ -18,6 +18,7 @@ from robometry.analysis.design import (
     DesignedPoints,
     PointSetComparison,
     compare_point_sets,
+    greedy_d_optimal,
     greedy_detectability,
     undetectable_everywhere,
 )
@@ -50,11 +51,13 @@ class StudyResult:
     setup: StudySetup
     arc: TestPlan
     designed: TestPlan
+    d_optimal: TestPlan | None
     sensitivity: SensitivityResult
     monte_carlo: MonteCarloResult | None
     workspace: WorkspaceMap
     patterns: list[MapPattern]
     design: DesignedPoints
+    d_design: DesignedPoints | None
     comparison: PointSetComparison
     validation: ArcValidation | None
     validation_load_kg: float
@@ -113,8 +116,15 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -
     designed = TestPlan(model.name, tuple(f"D{i + 1}" for i in range(len(design.indices))),
                         model.fk(design.q), design.q, "as designed", model.tool.copy(),
                         {"kind": "designed", "criterion": "greedy max-min detectability"})
+    d_design = d_optimal = None
+    if errors.kinematic:
+        d_design = greedy_d_optimal(model, wmap, errors.kinematic, cfg.study.design_points,
+                                    threshold)
+        d_optimal = TestPlan(model.name, tuple(f"O{i + 1}" for i in range(len(d_design.indices))),
+                             model.fk(d_design.q), d_design.q, "as designed", model.tool.copy(),
+                             {"kind": "designed", "criterion": "greedy D-optimal"})
     accuracy_only = replace(errors, repeatability=None)
-    sets = [plan, arc, designed]
+    sets = [plan, arc, designed] + ([] if d_optimal is None else [d_optimal])
     mats = []
     for p in sets:
         r = sens if p is plan else sensitivity(model, p.poses, accuracy_only,
@@ -129,7 +139,8 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -
         sens.stiffness_positioning_accuracy is not None else sens.parameters
     ordered = sorted(plan.names)
     set_names = (f"test plan {ordered[0]}-{ordered[-1]}", "arc M1-M7",
-                 f"designed D1-D{len(designed.names)}")
+                 f"max-min detectability D1-D{len(designed.names)}",
+                 *(() if d_optimal is None else (f"D-optimal O1-O{len(d_optimal.names)}",)))
     comparison = compare_point_sets(set_names, mats, params, threshold,
                                     undetectable_everywhere(wmap, threshold))
 
@@ -142,8 +153,8 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -
                                   iso_names=plan.names, iso_q=plan.joints, arc_poses=arc.poses,
                                   arc_names=arc.names, arc_q=arc.joints, payload=vload,
                                   n_robots=cfg.study.validation_robots, n_cycles=s.cycles)
-    return StudyResult(setup, arc, designed, sens, mc, wmap, patterns, design, comparison,
-                       validation, vload_kg)
+    return StudyResult(setup, arc, designed, d_optimal, sens, mc, wmap, patterns, design,
+                       d_design, comparison, validation, vload_kg)
 
 
 def _cube_around(plan: TestPlan) -> Cube:
