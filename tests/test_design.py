@@ -7,10 +7,10 @@ import pytest
 
 import robometry
 from robometry.analysis.design import (
+    beyond_choice,
     compare_point_sets,
     greedy_d_optimal,
     greedy_detectability,
-    undetectable_everywhere,
 )
 from robometry.analysis.workspace import WorkspaceMap, workspace_map
 from robometry.kinematics.jacobian import identification_jacobian
@@ -43,7 +43,7 @@ def test_max_min_design_never_lowers_its_worst_ratio(wmap: WorkspaceMap) -> None
     assert len(set(d.indices)) == 6
     assert np.all(np.diff(d.worst_ratio) >= 0)
     # the first point is the best single candidate for the worst ratio
-    hopeless = set(undetectable_everywhere(wmap, THRESHOLD))
+    hopeless = set(beyond_choice(wmap, THRESHOLD))
     cols = [j for j, p in enumerate(wmap.parameters)
             if np.all(np.isfinite(wmap.sensitivity[:, j])) and p not in hopeless]
     assert d.worst_ratio[0] == pytest.approx(wmap.sensitivity[:, cols].min(axis=1).max()
@@ -67,3 +67,9 @@ def test_comparison_counts_detected_parameters() -> None:
     c = compare_point_sets(("a", "b"), [s1, s2], ("p", "q", "r"), THRESHOLD)
     np.testing.assert_array_equal(c.detected, [1, 2])
     np.testing.assert_allclose(c.worst_ratio, [0.5, 2.0])
+
+
+def test_uniform_and_undetectable_parameters_are_beyond_choice(wmap: WorkspaceMap) -> None:
+    out = set(beyond_choice(wmap, THRESHOLD))
+    assert {"d2", "a3", "d1"} <= out  # uniform (d, a) and undetectable (d1: 0.006 mm)
+    assert "theta1" not in out and "k2" not in out  # these depend on the point

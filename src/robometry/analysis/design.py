@@ -39,10 +39,9 @@ def greedy_detectability(wmap: WorkspaceMap, k: int, threshold_m: float,
                          parameters: tuple[str, ...] | None = None) -> DesignedPoints:
     """Choose ``k`` candidate configurations that maximise, greedily, the smallest
     detectability ratio max_i s_ip / threshold over the parameters (those with a map;
-    ``parameters`` restricts them). Parameters below the threshold at every candidate
-    cannot be revealed by any choice and are left out of the objective (see
-    :func:`undetectable_everywhere`) — unless no parameter is detectable anywhere, when
-    all of them count."""
+    ``parameters`` restricts them). Parameters that no choice can help — below the
+    threshold everywhere, or the same everywhere — are left out of the objective (see
+    :func:`beyond_choice`), unless that leaves none, when all of them count."""
     if not 1 <= k <= len(wmap.q):
         raise InputError(f"number of designed points must lie in 1..{len(wmap.q)}, got {k}")
     cols = _objective_columns(wmap, threshold_m, parameters)
@@ -63,11 +62,30 @@ def greedy_detectability(wmap: WorkspaceMap, k: int, threshold_m: float,
     return DesignedPoints(idx, wmap.q[list(idx)], wmap.positions[list(idx)], np.array(worst))
 
 
+UNIFORM_CV = 0.05
+"""Coefficient of variation below which a map counts as uniform (as in
+:func:`robometry.analysis.workspace.map_patterns`)."""
+
+
+def beyond_choice(wmap: WorkspaceMap, threshold_m: float) -> tuple[str, ...]:
+    """Parameters no choice of test points can help: undetectable at every
+    configuration, or (nearly) the same everywhere (coefficient of variation below
+    :data:`UNIFORM_CV`, like a d or a error, which moves every point alike)."""
+    s = wmap.sensitivity
+    out = list(undetectable_everywhere(wmap, threshold_m))
+    for j, p in enumerate(wmap.parameters):
+        col = s[:, j]
+        if p not in out and np.all(np.isfinite(col)) and np.mean(col) > 0 and \
+                np.std(col) < UNIFORM_CV * np.mean(col):
+            out.append(p)
+    return tuple(out)
+
+
 def _objective_columns(wmap: WorkspaceMap, threshold_m: float,
                        parameters: tuple[str, ...] | None = None) -> list[int]:
     """Map columns a design is judged on: finite ones (and in ``parameters``), less those
-    undetectable everywhere — unless nothing is detectable, then all finite ones."""
-    hopeless = set(undetectable_everywhere(wmap, threshold_m))
+    :func:`beyond_choice` — unless that leaves none, then all finite ones."""
+    hopeless = set(beyond_choice(wmap, threshold_m))
     usable = [j for j, p in enumerate(wmap.parameters)
               if np.all(np.isfinite(wmap.sensitivity[:, j])) and
               (parameters is None or p in parameters)]
@@ -98,7 +116,7 @@ def undetectable_everywhere(wmap: WorkspaceMap, threshold_m: float) -> tuple[str
 class PointSetComparison:
     """Per point set: the best sensitivity of each parameter over its points [m], how
     many parameters it detects (≥ threshold at some point) and its worst ratio over the
-    parameters that are not in ``excluded`` (undetectable anywhere)."""
+    parameters that are not in ``excluded`` (those beyond the choice of points)."""
 
     names: tuple[str, ...]
     parameters: tuple[str, ...]

@@ -326,7 +326,7 @@ def study_json(r: StudyResult) -> dict[str, object]:
                    "comparison": {n: {"detected": float(r.comparison.detected[i]),
                                       "worst_ratio": float(r.comparison.worst_ratio[i])}
                                   for i, n in enumerate(r.comparison.names)},
-                   "excluded_undetectable_everywhere": list(r.comparison.excluded)},
+                   "excluded_beyond_choice": list(r.comparison.excluded)},
     }
     if r.monte_carlo is not None:
         out["combined_monte_carlo"] = monte_carlo_json(r.monte_carlo)
@@ -452,8 +452,9 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
         "configurations to maximise the worst detectability ratio (best AP_P over the set / "
         "threshold) over the parameters that some point can detect; and as many points O "
         "maximising the determinant of the identification information matrix (D-optimal "
-        "calibration design, parameters scaled by their standard deviations). Left out as "
-        f"undetectable anywhere: {', '.join(r.comparison.excluded) or 'none'}.",
+        "calibration design, parameters scaled by their standard deviations). Left out of the "
+        "worst ratio as beyond any choice of points (undetectable anywhere, or the same "
+        f"everywhere): {', '.join(r.comparison.excluded) or 'none'}.",
         validation_note="No errors given." if r.validation is None else
         f"{len(r.validation.increase_percent)} robots drawn from the error distributions, each "
         f"tested at the ISO points and at the arc ({cfg.sensitivity.cycles} cycles, "

@@ -17,10 +17,10 @@ import numpy as np
 from robometry.analysis.design import (
     DesignedPoints,
     PointSetComparison,
+    beyond_choice,
     compare_point_sets,
     greedy_d_optimal,
     greedy_detectability,
-    undetectable_everywhere,
 )
 from robometry.analysis.montecarlo import (
     ArcValidation,
@@ -142,7 +142,7 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None) -
                  f"max-min detectability D1-D{len(designed.names)}",
                  *(() if d_optimal is None else (f"D-optimal O1-O{len(d_optimal.names)}",)))
     comparison = compare_point_sets(set_names, mats, params, threshold,
-                                    undetectable_everywhere(wmap, threshold))
+                                    beyond_choice(wmap, threshold))
 
     step("validation")
     validation = None
