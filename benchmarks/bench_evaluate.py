@@ -29,10 +29,7 @@ import datetime as dt
 import platform
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -45,17 +42,7 @@ from robometry.iso9283.evaluate import (
 )
 from robometry.iso9283.measurement import read_commands, read_measurements, tables_from_arrays
 from robometry.spatial import DEG, MM
-
-
-def best_of(fn: Callable[[], Any], repeats: int) -> float:
-    """Seconds of the fastest of ``repeats`` calls, after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from timing import best_of
 
 
 def synthetic(n_poses: int, n_cycles: int, seed: int) -> dict[str, np.ndarray]:

@@ -19,8 +19,6 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
 import argparse  # noqa: E402
 import datetime  # noqa: E402
 import platform  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -32,17 +30,7 @@ from robometry.iso9283.geometry import Cube  # noqa: E402
 from robometry.iso9283.plan import plan_iso  # noqa: E402
 from robometry.simulation.errors import load_errors  # noqa: E402
 from robometry.stiffness import Payload  # noqa: E402
-
-
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    """Best wall time of ``repeats`` calls after one warm-up call [s]."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+from timing import best_of  # noqa: E402
 
 
 def main() -> None:
@@ -67,8 +55,8 @@ def main() -> None:
                                     point_names=plan.names, seed_q=plan.joints, payload=load,
                                     n_robots=args.robots, n_cycles=30)
 
-    t_oat = best_time(oat, args.repeats)
-    t_mc = best_time(combined, max(1, args.repeats - 1))
+    t_oat = best_of(oat, args.repeats)
+    t_mc = best_of(combined, max(1, args.repeats - 1))
     rows = [
         ("OAT study: 5 points, 24 kinematic + 6 stiffness parameters, MC repeatability "
          "200 × 30", t_oat, 2.0),

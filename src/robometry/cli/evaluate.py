@@ -28,11 +28,13 @@ err_console = Console(stderr=True)
 _DEFAULTS = EvaluationSettings()
 
 
-def _fmt(value: float | None, scale: float = 1.0, digits: int = 4) -> str:
+def fmt_g(value: float | None, scale: float = 1.0, digits: int = 4) -> str:
+    """``value / scale`` to ``digits`` significant digits, "—" when not evaluated."""
     return "—" if value is None else f"{value / scale:.{digits}g}"
 
 
-def _deg(value: float | None) -> str:
+def fmt_deg(value: float | None) -> str:
+    """An angle [rad] in degrees to 4 significant digits, "—" when not evaluated."""
     return "—" if value is None else f"{value / DEG:.4g}"
 
 
@@ -46,16 +48,16 @@ def pose_tables(report: EvaluationReport, max_rows: int) -> list[Table]:
     for h in ("pose", "n", "AP_P", "AP_x", "AP_y", "AP_z", "RP_l"):
         pos.add_column(h, justify="left" if h == "pose" else "right")
     for r in rows:
-        pos.add_row(escape(r.key), str(r.n_cycles), _fmt(r.AP_P, MM), _fmt(r.AP_x, MM),
-                    _fmt(r.AP_y, MM), _fmt(r.AP_z, MM), _fmt(r.RP_l, MM))
+        pos.add_row(escape(r.key), str(r.n_cycles), fmt_g(r.AP_P, MM), fmt_g(r.AP_x, MM),
+                    fmt_g(r.AP_y, MM), fmt_g(r.AP_z, MM), fmt_g(r.RP_l, MM))
     tables = [pos]
     if any(r.AP_a is not None for r in rows):
         ori = Table(title="ISO 9283 pose accuracy and repeatability: orientation (deg)")
         for h in ("pose", "AP_a", "AP_b", "AP_c", "RP_a", "RP_b", "RP_c"):
             ori.add_column(h, justify="left" if h == "pose" else "right")
         for r in rows:
-            ori.add_row(escape(r.key), _deg(r.AP_a), _deg(r.AP_b), _deg(r.AP_c), _deg(r.RP_a),
-                        _deg(r.RP_b), _deg(r.RP_c))
+            ori.add_row(escape(r.key), *(fmt_deg(v) for v in (r.AP_a, r.AP_b, r.AP_c, r.RP_a,
+                                                                 r.RP_b, r.RP_c)))
         tables.append(ori)
     if len(report.poses) > max_rows:
         tables[-1].caption = (f"{len(report.poses) - max_rows} more pose entries in the "
@@ -75,11 +77,11 @@ def extra_table(report: EvaluationReport, max_rows: int) -> Table | None:
     for r in rows[:max_rows]:
         v, s, d = r.vap, r.settling, r.drift
         table.add_row(
-            escape(r.key), _fmt(v.vAP_P if v else None, MM), _deg(v.vAP_a if v else None),
-            _deg(v.vAP_b if v else None), _deg(v.vAP_c if v else None),
-            _fmt(s.stabilization_time_s if s else None), _fmt(s.overshoot_m if s else None, MM),
-            _fmt(s.positioning_time_s if s else None), _fmt(d.dAP_m if d else None, MM),
-            _fmt(d.dRP_m if d else None, MM))
+            escape(r.key), fmt_g(v.vAP_P if v else None, MM), fmt_deg(v.vAP_a if v else None),
+            fmt_deg(v.vAP_b if v else None), fmt_deg(v.vAP_c if v else None),
+            fmt_g(s.stabilization_time_s if s else None), fmt_g(s.overshoot_m if s else None, MM),
+            fmt_g(s.positioning_time_s if s else None), fmt_g(d.dAP_m if d else None, MM),
+            fmt_g(d.dRP_m if d else None, MM))
     return table
 
 
@@ -96,8 +98,8 @@ def distance_table(report: EvaluationReport) -> Table | None:
                                                   ("robot", d.robot)) if v)
         ad = d.AD_abc or (None, None, None)
         rd = d.RD_abc or (None, None, None)
-        table.add_row("–".join(d.poses), escape(cond) or "—", str(d.n_cycles), _fmt(d.AD_P, MM),
-                      _fmt(d.RD_P, MM), *(_deg(v) for v in ad), *(_deg(v) for v in rd))
+        table.add_row("–".join(d.poses), escape(cond) or "—", str(d.n_cycles), fmt_g(d.AD_P, MM),
+                      fmt_g(d.RD_P, MM), *(fmt_deg(v) for v in ad), *(fmt_deg(v) for v in rd))
     return table
 
 
@@ -111,7 +113,7 @@ def exchangeability_table(report: EvaluationReport) -> Table | None:
     for r in report.exchangeability:
         cond = ", ".join(f"{k}={v}" for k, v in (("load", r.load), ("speed", r.speed)) if v)
         table.add_row(escape(r.pose), escape(cond) or "—", escape(", ".join(r.robots)),
-                      _fmt(r.E, MM))
+                      fmt_g(r.E, MM))
     return table
 
 

@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from robometry.cli.evaluate import fmt_deg, fmt_g
 from robometry.files import atomic_write_text, refuse_input_as_output
 from robometry.iso9283.measurement import parse_column_map
 from robometry.iso9283.path_evaluate import (
@@ -20,19 +21,16 @@ from robometry.iso9283.path_evaluate import (
     evaluate_path_files,
     report_json_text,
 )
-from robometry.spatial import DEG, MM
+from robometry.spatial import MM
 
 console = Console()
+
+
+def fmt_mm(v: float) -> str:
+    """A length [m] in mm to 4 significant digits."""
+    return fmt_g(v, MM)
 err_console = Console(stderr=True)
 _DEFAULTS = PathSettings()
-
-
-def _mm(v: float) -> str:
-    return f"{v / MM:.4g}"
-
-
-def _deg(v: float | None) -> str:
-    return "—" if v is None else f"{v / DEG:.4g}"
 
 
 def accuracy_tables(report: PathReport, max_rows: int) -> list[Table]:
@@ -48,7 +46,7 @@ def accuracy_tables(report: PathReport, max_rows: int) -> list[Table]:
         summary.add_column(h, justify="right")
     at = (None, None, None) if ch.AT_abc is None else tuple(float(v) for v in ch.AT_abc)
     rt = (None, None, None) if ch.RT_abc is None else tuple(float(v) for v in ch.RT_abc)
-    summary.add_row(_mm(ch.AT_P), _mm(ch.RT_P), *map(_deg, at), *map(_deg, rt))
+    summary.add_row(fmt_mm(ch.AT_P), fmt_mm(ch.RT_P), *map(fmt_deg, at), *map(fmt_deg, rt))
     per = Table(title="per calculation point (mm, deg)")
     per.add_column("point")
     for h in heads:
@@ -56,8 +54,8 @@ def accuracy_tables(report: PathReport, max_rows: int) -> list[Table]:
     for i, name in enumerate(r.points[:max_rows]):
         ai = (None, None, None) if ch.AT_abc_i is None else tuple(float(v) for v in ch.AT_abc_i[i])
         ri = (None, None, None) if ch.RT_abc_i is None else tuple(float(v) for v in ch.RT_abc_i[i])
-        per.add_row(escape(name), _mm(float(ch.AT_P_i[i])), _mm(float(ch.RT_P_i[i])),
-                    *map(_deg, ai), *map(_deg, ri))
+        per.add_row(escape(name), fmt_mm(float(ch.AT_P_i[i])), fmt_mm(float(ch.RT_P_i[i])),
+                    *map(fmt_deg, ai), *map(fmt_deg, ri))
     if len(r.points) > max_rows:
         per.caption = f"{len(r.points) - max_rows} more points in the JSON output (--max-rows)"
     return [summary, per]
@@ -72,8 +70,8 @@ def result_tables(report: PathReport, max_rows: int) -> list[Table]:
         t = Table(title="ISO 9283 path velocity (8.5*)")
         for h in ("command (mm/s)", "AV (%)", "RV (%)", "FV (mm/s)", "section (mm)"):
             t.add_column(h, justify="right")
-        t.add_row(_mm(v.command_speed_m_s), f"{v.result.AV:.4g}", f"{v.result.RV:.4g}",
-                  _mm(v.result.FV), f"{_mm(v.section_m[0])}–{_mm(v.section_m[1])}")
+        t.add_row(fmt_mm(v.command_speed_m_s), f"{v.result.AV:.4g}", f"{v.result.RV:.4g}",
+                  fmt_mm(v.result.FV), f"{fmt_mm(v.section_m[0])}–{fmt_mm(v.section_m[1])}")
         return [t]
     if report.weaving is not None:
         w = report.weaving
@@ -81,11 +79,11 @@ def result_tables(report: PathReport, max_rows: int) -> list[Table]:
         for h in ("cycle", "samples", "stroke (mm)", "frequency (Hz)", "WS (%)", "WF (%)"):
             t.add_column(h, justify="right")
         for c in w.cycles[:max_rows]:
-            t.add_row(str(c.cycle), str(c.n_samples), _mm(c.result.stroke_m),
+            t.add_row(str(c.cycle), str(c.n_samples), fmt_mm(c.result.stroke_m),
                       f"{c.result.frequency_hz:.4g}", f"{c.result.WS:.4g}", f"{c.result.WF:.4g}")
-        t.add_row("mean", "", _mm(w.stroke_m), f"{w.frequency_hz:.4g}", f"{w.WS:.4g}",
+        t.add_row("mean", "", fmt_mm(w.stroke_m), f"{w.frequency_hz:.4g}", f"{w.WS:.4g}",
                   f"{w.WF:.4g}", style="bold")
-        t.caption = (f"command: stroke {_mm(w.command_stroke_m)} mm, frequency "
+        t.caption = (f"command: stroke {fmt_mm(w.command_stroke_m)} mm, frequency "
                      f"{w.command_frequency_hz:.4g} Hz")
         return [t]
     if report.compliance:
@@ -100,9 +98,9 @@ def result_tables(report: PathReport, max_rows: int) -> list[Table]:
     for h in ("corner", "CR", "CO", "CR per cycle", "CO per cycle"):
         t.add_column(h, justify="left" if h == "corner" else "right")
     for k in report.corners[:max_rows]:
-        t.add_row(escape(k.corner), _mm(k.result.CR_max), _mm(k.result.CO_max),
-                  ", ".join(_mm(float(v)) for v in k.result.CR),
-                  ", ".join(_mm(float(v)) for v in k.result.CO))
+        t.add_row(escape(k.corner), fmt_mm(k.result.CR_max), fmt_mm(k.result.CO_max),
+                  ", ".join(fmt_mm(float(v)) for v in k.result.CR),
+                  ", ".join(fmt_mm(float(v)) for v in k.result.CO))
     return [t]
 
 

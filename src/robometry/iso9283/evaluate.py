@@ -814,14 +814,14 @@ def _abc_deg(v: tuple[float, float, float]) -> dict[str, float]:
     return {"a": _deg_wrapped(v[0]), "b": _deg_wrapped(v[1]), "c": _deg_wrapped(v[2])}
 
 
+def _conditions(load: str | None, speed: str | None, robot: str | None) -> dict[str, str]:
+    """The test conditions a result was measured under, those that the data names."""
+    given = {"load": load, "speed": speed, "robot": robot}
+    return {k: v for k, v in given.items() if v is not None}
+
+
 def _pose_json(r: PoseResult) -> dict[str, Any]:
-    d: dict[str, Any] = {"pose": r.pose}
-    if r.load is not None:
-        d["load"] = r.load
-    if r.speed is not None:
-        d["speed"] = r.speed
-    if r.robot is not None:
-        d["robot"] = r.robot
+    d: dict[str, Any] = {"pose": r.pose, **_conditions(r.load, r.speed, r.robot)}
     if r.direction is not None:
         d["direction"] = r.direction
     d["n_cycles"] = r.n_cycles
@@ -854,13 +854,7 @@ def _pose_json(r: PoseResult) -> dict[str, Any]:
 
 
 def _distance_json(r: DistanceResult) -> dict[str, Any]:
-    d: dict[str, Any] = {"poses": list(r.poses)}
-    if r.load is not None:
-        d["load"] = r.load
-    if r.speed is not None:
-        d["speed"] = r.speed
-    if r.robot is not None:
-        d["robot"] = r.robot
+    d: dict[str, Any] = {"poses": list(r.poses), **_conditions(r.load, r.speed, r.robot)}
     d["n_cycles"] = r.n_cycles
     d["AD_P"] = r.AD_P / MM
     d.update({f"AD_{k}": v / MM for k, v in zip("xyz", r.AD_xyz, strict=True)})
