@@ -4,6 +4,8 @@ that gives the serial numbers bit for bit."""
 from __future__ import annotations
 
 import json
+import platform
+import sys
 import time
 from collections.abc import Iterator
 
@@ -98,10 +100,35 @@ def test_sobol_json_is_the_same_serial_and_on_local_2(cluster: Executor) -> None
 
 def test_local_workers_are_single_threaded_and_warm(cluster: Executor) -> None:
     import os
-    import sys
 
     assert isinstance(cluster, DaskExecutor)
     env = cluster.client.run(lambda: os.environ.get("ROBOMETRY_THREADS"))
     assert set(env.values()) == {"1"} and len(env) == 2
     loaded = cluster.client.run(lambda: "robometry.stiffness" in sys.modules)
     assert all(loaded.values())
+
+
+@pytest.mark.skipif(sys.platform != "linux" or platform.libc_ver()[0] != "glibc",
+                    reason="glibc's malloc tunables")
+def test_local_workers_reuse_freed_memory_despite_dasks_malloc_setting(
+        cluster: Executor) -> None:
+    """Dask starts workers with MALLOC_TRIM_THRESHOLD_ set, which alone would map fresh
+    pages for every array above 128 kB (1024 page faults for each 4 MB array); after
+    the warm-up a worker reuses the freed block as a plain process does."""
+    def faults_per_array() -> tuple[str | None, float]:
+        import os
+        import resource
+
+        import numpy as np
+
+        np.ones(1 << 19).sum()
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(20):
+            np.ones(1 << 19).sum()  # 4 MB, allocated, touched and freed
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        return os.environ.get("MALLOC_TRIM_THRESHOLD_"), (after - before) / 20
+
+    assert isinstance(cluster, DaskExecutor)
+    for setting, faults in cluster.client.run(faults_per_array).values():
+        assert setting is not None  # Dask's setting is there, and overridden
+        assert faults < 100

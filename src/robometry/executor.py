@@ -14,7 +14,8 @@ same seed gives the same numbers on the serial backend and on any Dask cluster.
   ``distributed.LocalCluster`` of N single-threaded worker processes. At most
   ``2 × workers`` chunks are in flight, so the caller's memory stays bounded by the
   chunk size. Every worker imports and loads the kernels when the executor opens
-  (:func:`warm_up`), so that start-up is paid there, not in the first chunks.
+  (:func:`warm_up`), so that start-up is paid there, not in the first chunks, and gets
+  back glibc's usual reuse of freed memory (:func:`reuse_freed_memory`).
 
 ``progress(done, total)`` is called after each chunk with the work done so far, in the
 units of the chunk ``sizes`` the caller gives (configurations, robots, samples).
@@ -22,9 +23,12 @@ units of the chunk ``sizes`` the caller gives (configurations, robots, samples).
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import platform
 import re
 import socket
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, TypeVar
@@ -143,10 +147,37 @@ SINGLE_THREADED = {"ROBOMETRY_THREADS": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_
 work; threads inside a worker would compete with the other workers)."""
 
 
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+"""glibc's ``mallopt`` parameter numbers (``<malloc.h>``)."""
+MMAP_THRESHOLD_BYTES = 32 << 20
+"""Blocks up to this size come from the heap and are reused when freed: the ceiling
+glibc's adaptive threshold reaches by itself (``DEFAULT_MMAP_THRESHOLD_MAX``, 64-bit)."""
+
+
+def reuse_freed_memory() -> bool:
+    """Let this process reuse freed blocks of up to :data:`MMAP_THRESHOLD_BYTES` instead
+    of mapping fresh pages for every array; True when set (Linux with glibc).
+
+    Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``. Setting any malloc
+    tunable switches off glibc's adaptive mmap threshold, so every array above 128 kB
+    is then a fresh ``mmap``: page faults and zero-filling on each allocation, which
+    made a Sobol' chunk cost 1.6–2× the CPU time in a worker that it costs in a plain
+    process (benchmarks/RESULTS-sobol.md). This sets the threshold the adaptive rule
+    would reach, and a trim threshold twice that (as the adaptive rule does)."""
+    if sys.platform != "linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    libc = ctypes.CDLL(None)
+    return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+                and libc.mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD_BYTES))
+
+
 def warm_up() -> None:
     """Import the kernels on a worker and load their compiled code (numba's cache), so
-    that the first chunk a worker gets costs what the others cost."""
+    that the first chunk a worker gets costs what the others cost; and let the worker
+    reuse freed memory as a plain process does (:func:`reuse_freed_memory`)."""
     import numpy as np
+
+    reuse_freed_memory()
 
     # the layers the sweeps evaluate with (not the analyses: they import this module)
     import robometry.iso9283.evaluate
