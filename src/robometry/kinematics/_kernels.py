@@ -254,13 +254,12 @@ def fk_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def fk_one_mdh(q, rows, ends):  # type: ignore[no-untyped-def]
-    """Pose (4, 4) of one configuration q (n,), robot 0 of the constants: the register
-    path of :func:`fk_mdh` without the batch's views and the caller's allocation (per-call
-    costs that dominate one pose)."""
-    out = np.empty((4, 4))
+def fk_one_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
+    """Pose out (4, 4) of one configuration q (n,), robot 0 of the constants: the register
+    path of :func:`fk_mdh` without the batch's views (per-call costs that dominate one
+    pose). The caller allocates ``out``: NumPy's allocation is cheaper than boxing an
+    array numba allocated."""
     _write_pose(out, _chain_one(q[None], 0, rows[0], ends[0, 0]), ends[0, 1])
-    return out
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})

@@ -166,6 +166,20 @@ def _output(out: FloatArray | None, shape: tuple[int, ...]) -> FloatArray:
     return out
 
 
+def one_pose(model: RobotModel, q: FloatArray, flange: bool) -> FloatArray | None:
+    """The pose (4, 4) [m] of one configuration q (n,) given as a C-contiguous float64
+    array, by the lean path of :func:`fk` (cached constants, no batch bookkeeping: the
+    per-call costs dominate one pose); None for any other q."""
+    c: PackedChain | None = getattr(model, _CACHE_ATTRIBUTE, None)
+    if c is None:
+        c = _cached(model)
+    if q.shape != c.q_shape or q.dtype is not _F64 or not q.flags.c_contiguous:
+        return None
+    pose = np.empty((4, 4))
+    _kernels.fk_one_mdh(q, c.rows, c.flange if flange else c.tool, pose)
+    return pose
+
+
 def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
        kinematic_vectors: ArrayLike | None = None, positions: bool = False,
        out: FloatArray | None = None, threads: int | None = None) -> FloatArray:
@@ -197,10 +211,8 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     Poses (..., 4, 4) [m], or positions (..., 3) [m].
     """
     if type(q) is np.ndarray and kinematic_vectors is None and out is None and not positions:
-        c = _cached(model)
-        if q.shape == c.q_shape and q.dtype is _F64 and q.flags.c_contiguous:
-            # one configuration: the lean path (cached constants, no batch bookkeeping)
-            pose_one: FloatArray = _kernels.fk_one_mdh(q, c.rows, c.flange if flange else c.tool)
+        pose_one = one_pose(model, q, flange)
+        if pose_one is not None:
             return pose_one
     qa = np.asarray(q, dtype=np.float64)
     c = kernel_chain(model, qa, kinematic_vectors)

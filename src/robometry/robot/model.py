@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robometry.kinematics.fk import fk, link_frames
+from robometry.kinematics.fk import fk, link_frames, one_pose
 from robometry.kinematics.ik import ik
 from robometry.kinematics.jacobian import geometric_jacobian
 from robometry.robot.description import (
@@ -46,8 +46,9 @@ class RobotModel(RobotDescription):
     def fk(self, q: FloatArray, *, flange: bool = False) -> FloatArray:
         """Pose (..., 4, 4) [m] of the measuring point (or the flange) for controller
         joint values q (..., n) [rad, m]; see :func:`robometry.kinematics.fk`."""
-        if type(q) is np.ndarray and not self._coupled:  # the per-pose path: no conversion
-            return fk(self, q, flange=flange)
+        if type(q) is np.ndarray and not self._coupled:  # no conversion; one pose: lean
+            pose = one_pose(self, q, flange)
+            return fk(self, q, flange=flange) if pose is None else pose
         return fk(self, self.to_joint_variables(q), flange=flange)
 
     def ik(self, T: FloatArray, **options: object) -> FloatArray:
