@@ -49,6 +49,8 @@ def test_kernels_match_numpy_chain_at_every_batch_size(robot: RobotModel, n: int
     np.testing.assert_allclose(geometric_jacobian(model, q), _reference_jacobian(model, q),
                                rtol=0, atol=1e-13)
     np.testing.assert_array_equal(fk(model, q[0]), T[0])  # the one-pose path
+    np.testing.assert_array_equal(model.fk(q[0]), T[0])  # its method
+    np.testing.assert_array_equal(model.fk(q[0], flange=True), fk(model, q, flange=True)[0])
 
 
 @pytest.mark.parametrize("per_variant", [3, 70])
