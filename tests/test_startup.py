@@ -72,3 +72,16 @@ def test_the_program_keeps_exit_status_and_error_messages() -> None:
     assert bad.returncode == 2
     assert "error:" in bad.stderr and "no-such-robot" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_a_commands_help_loads_no_numerical_library() -> None:
+    # ``robometry study --help`` (issue #13): the study imports its work when it runs
+    probe = ("import json, sys\nfrom robometry.cli import app\ntry:\n"
+             "    app(['study', '--help'], prog_name='robometry')\nexcept SystemExit:\n"
+             "    pass\nprint(json.dumps(sorted(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True).stdout
+    *text, loaded = out.strip().splitlines()
+    # rich draws the command's progress; typer builds a command's options with pydantic
+    assert not _top(json.loads(loaded)) & (set(HEAVY) - {"rich", "pydantic"})
+    assert "--sobol-samples" in "\n".join(text)

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from robometry.errors import InputError
-from robometry.executor import open_executor
-from robometry.files import check_outputs
-from robometry.study.config import GlobalSensitivityConfig, load_config
-from robometry.study.pipeline import STEPS, paper_config, run_study
 
+if TYPE_CHECKING:
+    from robometry.study.config import GlobalSensitivityConfig
+
+# The command's work and its libraries (NumPy, numba, pydantic, the report's matplotlib
+# and jinja2) are imported when it runs: ``robometry study --help`` loads typer and rich.
 console = Console()
 
 
@@ -36,7 +37,13 @@ def register(app: typer.Typer) -> None:
             "or a running scheduler's address, e.g. tcp://host:8786."),
     ) -> None:
         """Run the whole sensitivity study and write DIR/index.html with CSV and JSON."""
-        from robometry.report.html import REPORT_KIND, write_report  # lazy: plotly
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        from robometry.executor import open_executor
+        from robometry.files import check_outputs
+        from robometry.report.html import REPORT_KIND, write_report
+        from robometry.study.config import load_config
+        from robometry.study.pipeline import STEPS, paper_config, run_study
 
         # before the work, not after it
         check_outputs({}, [config, robot], folders={"--out": out}, folder_kind=REPORT_KIND)
@@ -82,6 +89,8 @@ def sobol_config(samples: int) -> GlobalSensitivityConfig:
     """The ``--sobol-samples`` value as the study's setting, checked by the same rule as
     the configuration key."""
     from pydantic import ValidationError
+
+    from robometry.study.config import GlobalSensitivityConfig
 
     try:
         return GlobalSensitivityConfig(samples=samples)
