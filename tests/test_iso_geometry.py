@@ -12,6 +12,7 @@ from robometry.iso9283.geometry import (
     PLANES,
     Cube,
     arc_points,
+    arc_positions,
     circle_path,
     iso_points,
     line_path,
@@ -59,6 +60,17 @@ def test_arc_has_seven_points_thirty_degrees_apart() -> None:
     np.testing.assert_allclose(np.diff(az), 30.0)
     np.testing.assert_allclose([np.hypot(p[0], p[1]) for p in pts.values()], 1.2)
     np.testing.assert_allclose([p[2] for p in pts.values()], 1.5)
+
+
+def test_many_arcs_at_once_are_the_arcs_one_by_one() -> None:
+    radii, heights = np.array([0.3, 1.2, 2.0]), np.array([0.5, 1.5, -0.2])
+    many = arc_positions(radii, heights, center_azimuth_rad=0.4, n_points=5)
+    assert many.shape == (3, 5, 3)
+    for arc, r, h in zip(many, radii, heights, strict=True):
+        one = arc_points(float(r), float(h), center_azimuth_rad=0.4, n_points=5)
+        assert np.array_equal(arc, np.stack(list(one.values())))  # bit for bit
+    with pytest.raises(InputError, match="radius must be positive"):
+        arc_positions(np.array([1.0, 0.0]), np.array([1.0, 1.0]))
 
 
 def test_paths_lie_in_the_test_plane() -> None:

@@ -117,14 +117,29 @@ def arc_points(
     over a horizontal arc of ``span_rad`` (180° → 30° steps for 7 points) centred on
     the base z axis, at ``radius_m`` from it and ``height_m`` above the base, the arc
     centred on azimuth ``center_azimuth_rad`` (the forward direction of joint 1)."""
+    pts = arc_positions(np.array([radius_m]), np.array([height_m]),
+                        center_azimuth_rad=center_azimuth_rad, n_points=n_points,
+                        span_rad=span_rad)[0]
+    return {f"M{k + 1}": p for k, p in enumerate(pts)}
+
+
+def arc_positions(
+    radii_m: FloatArray, heights_m: FloatArray, *, center_azimuth_rad: float = 0.0,
+    n_points: int = 7, span_rad: float = np.pi,
+) -> FloatArray:
+    """The points of :func:`arc_points` for B arcs at once: (B, n_points, 3) [m] for
+    radii and heights (B,) [m] (one array operation, for searches over many arcs)."""
     if n_points < 2:
         raise InputError(f"an arc needs at least 2 points, got {n_points}")
-    if not (radius_m > 0 and np.isfinite(height_m)):
-        raise InputError(f"arc radius must be positive and height finite, got {radius_m}, "
-                         f"{height_m}")
+    bad = ~((radii_m > 0) & np.isfinite(heights_m))
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise InputError(f"arc radius must be positive and height finite, got "
+                         f"{radii_m[i]}, {heights_m[i]}")
     phi = center_azimuth_rad + np.linspace(-span_rad / 2, span_rad / 2, n_points)
-    return {f"M{k + 1}": np.array([radius_m * np.cos(p), radius_m * np.sin(p), height_m])
-            for k, p in enumerate(phi)}
+    r = radii_m[:, None]
+    return np.stack([r * np.cos(phi), r * np.sin(phi),
+                     np.broadcast_to(heights_m[:, None], (len(r), n_points))], axis=-1)
 
 
 def line_path(start_m: FloatArray, end_m: FloatArray, n_points: int) -> FloatArray:

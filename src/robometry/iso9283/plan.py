@@ -20,6 +20,7 @@ from robometry.iso9283.geometry import (
     STANDARD_EDGES_M,
     Cube,
     arc_points,
+    arc_positions,
     iso_points,
 )
 from robometry.kinematics.ik import BRANCHES, ik_all, ik_numeric, ik_solver_kind
@@ -265,9 +266,7 @@ def plan_arc(
     R = _orientations(orientation_abc_rad, 1)[0]
 
     def reachable(radii: FloatArray, heights: FloatArray) -> np.ndarray:
-        pts = np.stack([np.stack(list(arc_points(r, h, center_azimuth_rad=azimuth,
-                                                 n_points=n_points).values()))
-                        for r, h in zip(radii, heights, strict=True)])
+        pts = arc_positions(radii, heights, center_azimuth_rad=azimuth, n_points=n_points)
         valid = branch_solutions(model, pose(R, pts), polish=False)[1]
         ok: np.ndarray = np.any(np.all(valid, axis=1), axis=-1)
         return ok
