@@ -130,6 +130,23 @@ def test_same_seed_gives_the_same_numbers(abb: RobotModel) -> None:
                               equal_nan=True)
 
 
+def test_noise_free_accuracy_of_points_together_is_each_points_own(abb: RobotModel) -> None:
+    # the study's design step evaluates its point sets in one batch (issue #13): without
+    # tracker noise nothing is drawn, so each point's numbers must not depend on the others
+    errors = replace(load_errors("paper", abb), repeatability=None)
+    load = Payload(5.0, np.array([0.03, 0.0, 0.06]))
+
+    def run(rows: slice) -> SensitivityResult:
+        return sensitivity(abb, abb.fk(Q[rows]), errors, np.random.default_rng(0),
+                           point_names=NAMES[rows], seed_q=Q[rows], payload=load)
+
+    together, alone = run(slice(None)), [run(slice(0, 1)), run(slice(1, 3))]
+    for field in ("positioning_accuracy", "orientation_accuracy",
+                  "stiffness_positioning_accuracy"):
+        parts = np.concatenate([getattr(r, field) for r in alone])
+        np.testing.assert_array_equal(getattr(together, field), parts)  # bit for bit
+
+
 def test_repeatability_follows_the_joint_error_spread(abb: RobotModel) -> None:
     """A single joint's N(μ, σ) error spreads the point along one direction: RP_l of a
     1-D Gaussian of σ·r is σ·r (√(2/π) + 3 √(1 − 2/π)) up to sampling error."""

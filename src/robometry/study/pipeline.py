@@ -139,18 +139,24 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
         d_optimal = TestPlan(model.name, tuple(f"O{i + 1}" for i in range(len(d_design.indices))),
                              model.fk(d_design.q), d_design.q, "as designed", model.tool.copy(),
                              {"kind": "designed", "criterion": "greedy D-optimal"})
+    mats = [_accuracy_matrix(sens)]
+    others = [arc, designed] + ([] if d_optimal is None else [d_optimal])
     accuracy_only = replace(errors, repeatability=None)
-    sets = [plan, arc, designed] + ([] if d_optimal is None else [d_optimal])
-    mats = []
-    for p in sets:
-        r = sens if p is plan else sensitivity(model, p.poses, accuracy_only,
-                                               rng["design"], point_names=p.names,
-                                               seed_q=p.joints, payload=load,
-                                               n_cycles=s.cycles, tracker=tracker,
-                                               parameters=params)
-        k_mat = r.stiffness_positioning_accuracy
-        mats.append(r.positioning_accuracy if k_mat is None else
-                    np.concatenate([r.positioning_accuracy, k_mat], axis=1))
+
+    def accuracy(poses: np.ndarray, names: tuple[str, ...], joints: np.ndarray) -> np.ndarray:
+        return _accuracy_matrix(sensitivity(
+            model, poses, accuracy_only, rng["design"], point_names=names, seed_q=joints,
+            payload=load, n_cycles=s.cycles, tracker=tracker, parameters=params))
+
+    if tracker is None:
+        # Noise-free accuracy tests draw nothing and each point's numbers are its own:
+        # the sets run as one batch (the numbers of set by set, a third of the loops).
+        batch = accuracy(np.concatenate([p.poses for p in others]),
+                         tuple(n for p in others for n in p.names),
+                         np.concatenate([p.joints for p in others]))
+        mats += np.split(batch, np.cumsum([len(p.names) for p in others])[:-1])
+    else:
+        mats += [accuracy(p.poses, p.names, p.joints) for p in others]
     n = model.n_joints
     all_params = (*sens.parameters, *(f"k{i + 1}" for i in range(n))) if \
         sens.stiffness_positioning_accuracy is not None else sens.parameters
@@ -181,6 +187,13 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
                                   executor=executor)
     return StudyResult(setup, arc, designed, d_optimal, sens, mc, wmap, patterns, design,
                        d_design, comparison, validation, vload_kg, sobol)
+
+
+def _accuracy_matrix(r: SensitivityResult) -> np.ndarray:
+    """AP_P (k, P [+ n]) [m] of one error at a time: kinematic, then stiffness columns."""
+    k_mat = r.stiffness_positioning_accuracy
+    return r.positioning_accuracy if k_mat is None else \
+        np.concatenate([r.positioning_accuracy, k_mat], axis=1)
 
 
 def _cube_around(plan: TestPlan) -> Cube:
