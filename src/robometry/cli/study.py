@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import gc
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -45,44 +48,58 @@ def register(app: typer.Typer) -> None:
         from robometry.study.config import load_config
         from robometry.study.pipeline import STEPS, paper_config, run_study
 
-        # before the work, not after it
-        check_outputs({}, [config, robot], folders={"--out": out}, folder_kind=REPORT_KIND)
-        if config is not None:
-            cfg = load_config(config)
-            check_outputs({}, [cfg.robot, *(v for v in cfg.errors.model_dump().values() if v)],
-                          folders={"--out": out}, folder_kind=REPORT_KIND)
-            updates: dict[str, object] = {}
-            if robot is not None:
-                updates["robot"] = robot
-            if seed is not None:
-                updates["seed"] = seed
-            cfg = cfg.model_copy(update=updates)
-        else:
-            cfg = paper_config(robot or "abb-irb1410", 1 if seed is None else seed)
-        if sobol_samples is not None:
-            cfg = cfg.model_copy(update={"global_sensitivity": sobol_config(sobol_samples)})
-        start = time.perf_counter()
-        with console.status("starting the executor…"):
-            executor = open_executor(dask)  # first: an unreachable scheduler fails fast
-        with executor, Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                      TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
-                      console=console, transient=False) as bar:
-            task = bar.add_task(f"study of {cfg.robot}", total=len(STEPS) + 1)
+        with _libraries_frozen():
+            # before the work, not after it
+            check_outputs({}, [config, robot], folders={"--out": out}, folder_kind=REPORT_KIND)
+            if config is not None:
+                cfg = load_config(config)
+                check_outputs({}, [cfg.robot, *(v for v in cfg.errors.model_dump().values() if v)],
+                              folders={"--out": out}, folder_kind=REPORT_KIND)
+                updates: dict[str, object] = {}
+                if robot is not None:
+                    updates["robot"] = robot
+                if seed is not None:
+                    updates["seed"] = seed
+                cfg = cfg.model_copy(update=updates)
+            else:
+                cfg = paper_config(robot or "abb-irb1410", 1 if seed is None else seed)
+            if sobol_samples is not None:
+                cfg = cfg.model_copy(update={"global_sensitivity": sobol_config(sobol_samples)})
+            start = time.perf_counter()
+            with console.status("starting the executor…"):
+                executor = open_executor(dask)  # first: an unreachable scheduler fails fast
+            with executor, Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                          TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                          console=console, transient=False) as bar:
+                task = bar.add_task(f"study of {cfg.robot}", total=len(STEPS) + 1)
 
-            def advance(step: str) -> None:
-                if bar.tasks[task].description != f"study of {cfg.robot}":
-                    bar.advance(task)
-                bar.update(task, description=f"{cfg.robot}: {step}")
+                def advance(step: str) -> None:
+                    if bar.tasks[task].description != f"study of {cfg.robot}":
+                        bar.advance(task)
+                    bar.update(task, description=f"{cfg.robot}: {step}")
 
-            result = run_study(cfg, progress=advance, executor=executor)
-            bar.advance(task)
-            bar.update(task, description=f"{cfg.robot}: report")
-            index = write_report(result, out)
-            bar.advance(task)
-            bar.update(task, description=f"{cfg.robot}: done")
-        console.print(f"wrote {index} (and tables/*.csv, study.json) in "
-                      f"{time.perf_counter() - start:.1f} s ({executor.describe()})")
-        print_verdict(result)
+                result = run_study(cfg, progress=advance, executor=executor)
+                bar.advance(task)
+                bar.update(task, description=f"{cfg.robot}: report")
+                index = write_report(result, out)
+                bar.advance(task)
+                bar.update(task, description=f"{cfg.robot}: done")
+            console.print(f"wrote {index} (and tables/*.csv, study.json) in "
+                          f"{time.perf_counter() - start:.1f} s ({executor.describe()})")
+            print_verdict(result)
+
+
+@contextmanager
+def _libraries_frozen() -> Iterator[None]:
+    """The objects alive now (the imported libraries') out of the garbage collector's
+    sight while the study runs: its full collections walk only what the study makes,
+    which halves the collector's time. In-process callers get the collector back as it
+    was."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def sobol_config(samples: int) -> GlobalSensitivityConfig:

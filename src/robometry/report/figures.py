@@ -36,6 +36,12 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
     return target
 
 
+def _solid_dot(area_pt2: float) -> float:
+    """Marker area [pt²] of a dot without outline as large as a scatter dot of
+    ``area_pt2`` with its default outline (``lines.linewidth`` wide, 1.5 pt)."""
+    return float((np.sqrt(area_pt2) + matplotlib.rcParams["lines.linewidth"]) ** 2)
+
+
 _SET_STYLE = {"ISO": ("tab:red", "o"), "arc": ("tab:green", "^"),
               "max-min": ("tab:purple", "s"), "D-optimal": ("tab:orange", "D")}
 
@@ -52,7 +58,10 @@ def plan_figure(model: RobotModel, plan: TestPlan, cube: Cube | None = None,
     cloud = model.fk(q)[:, :3, 3] / MM
     fig = plt.figure(figsize=(9, 5.6))
     ax: Any = fig.add_axes((0.0, 0.0, 0.7, 0.94), projection="3d")  # mplot3d: untyped
-    ax.scatter(*cloud.T, s=2, alpha=0.12, color="tab:gray", label="reachable (random q)")
+    # dots without outline (the size of outlined s=2 dots) and without depth shading:
+    # half the drawing, and the faint cloud stays visible behind the points
+    ax.scatter(*cloud.T, s=_solid_dot(2.0), linewidths=0, depthshade=False, alpha=0.12,
+               color="tab:gray", label="reachable (random q)")
     if cube is not None:
         c = cube.corners_m / MM
         for i, j in _EDGES:
@@ -191,7 +200,10 @@ def workspace_maps_figure(positions_m: np.ndarray, values_mm: dict[str, np.ndarr
     p = positions_m / MM
     for k, name in enumerate(names):
         ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
-        sc = ax.scatter(*p.T, c=values_mm[name], s=4, cmap="viridis")
+        # the colour is the value: no depth shading (it would fade the colours the bar
+        # reads); dots without outline, the size of outlined s=4 dots, draw in half the time
+        sc = ax.scatter(*p.T, c=values_mm[name], s=_solid_dot(4.0), linewidths=0,
+                        depthshade=False, cmap="viridis")
         ax.set_title(f"AP_P sensitivity to {name}", fontsize=10)
         _label_3d(ax)
         ax.set_box_aspect(None, zoom=0.8)
