@@ -149,7 +149,44 @@ def _store(st, i, T):  # type: ignore[no-untyped-def]
      st[6, i], st[7, i], st[8, i], st[9, i], st[10, i], st[11, i]) = T
 
 
-@njit(inline="always", fastmath={"contract"})
+# One joint's row applied to the first m poses of a block, one loop each, compiled once
+# and called by every block kernel (inlined into each, they multiplied the first run's
+# compilation; the loop inside, LLVM still vectorises it).
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _slide_block(st, m, x, off, m9, pa0, pa1, pa2):  # type: ignore[no-untyped-def]
+    """A prismatic row (rotation m9 · Rz(off), slide x[i] along the new z axis)."""
+    if st.shape[1] != BLOCK:  # never: the constant width lets LLVM vectorise the loop
+        raise ValueError("block scratch of the wrong width")
+    s0, c0 = _sincos(off)
+    for i in range(m):
+        T = _step_m(_load(st, i), m9, pa0, pa1, pa2, s0, c0)
+        _store(st, i, T)
+        st[9, i] += x[i] * T[2]
+        st[10, i] += x[i] * T[5]
+        st[11, i] += x[i] * T[8]
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _turn_rx_block(st, m, x, off, ca, sa, pa0, pa1, pa2):  # type: ignore[no-untyped-def]
+    """A revolute row with β = 0 (see :func:`_step_rx`), angle x[i] + off."""
+    if st.shape[1] != BLOCK:  # never: the constant width lets LLVM vectorise the loop
+        raise ValueError("block scratch of the wrong width")
+    for i in range(m):
+        s, c = _sincos(x[i] + off)
+        _store(st, i, _step_rx(_load(st, i), ca, sa, pa0, pa1, pa2, s, c))
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _turn_m_block(st, m, x, off, m9, pa0, pa1, pa2):  # type: ignore[no-untyped-def]
+    """A revolute row of any constant rotation m9 (see :func:`_step_m`), angle x[i] + off."""
+    if st.shape[1] != BLOCK:  # never: the constant width lets LLVM vectorise the loop
+        raise ValueError("block scratch of the wrong width")
+    for i in range(m):
+        s, c = _sincos(x[i] + off)
+        _store(st, i, _step_m(_load(st, i), m9, pa0, pa1, pa2, s, c))
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
 def _chain_block(q, k0, m, rows, start, qt, st, rec):  # type: ignore[no-untyped-def]
     """Poses st (12, B) = start · Π rows(q) of poses k0 … k0 + m − 1 of q (N, n); with
     ``rec`` of shape (n, 6, B), also each joint's axis z_j and origin o_j."""
@@ -167,48 +204,39 @@ def _chain_block(q, k0, m, rows, start, qt, st, rec):  # type: ignore[no-untyped
         pa0, pa1, pa2, off, ca, sa = row[9], row[10], row[11], row[12], row[4], row[7]
         x = qt[j]
         if row[13] != 0.0:  # prismatic: constant rotation, slide along the new z axis
-            s0, c0 = _sincos(off)
-            for i in range(m):
-                T = _step_m(_load(st, i), m9, pa0, pa1, pa2, s0, c0)
-                _store(st, i, T)
-                st[9, i] += x[i] * T[2]
-                st[10, i] += x[i] * T[5]
-                st[11, i] += x[i] * T[8]
+            _slide_block(st, m, x, off, m9, pa0, pa1, pa2)
         elif row[14] != 0.0:
-            for i in range(m):
-                s, c = _sincos(x[i] + off)
-                _store(st, i, _step_rx(_load(st, i), ca, sa, pa0, pa1, pa2, s, c))
+            _turn_rx_block(st, m, x, off, ca, sa, pa0, pa1, pa2)
         else:
-            for i in range(m):
-                s, c = _sincos(x[i] + off)
-                _store(st, i, _step_m(_load(st, i), m9, pa0, pa1, pa2, s, c))
+            _turn_m_block(st, m, x, off, m9, pa0, pa1, pa2)
         if rec.shape[0] > 0:
             for i in range(m):
                 rec[j, 0, i], rec[j, 1, i], rec[j, 2, i] = st[2, i], st[5, i], st[8, i]
                 rec[j, 3, i], rec[j, 4, i], rec[j, 5, i] = st[9, i], st[10, i], st[11, i]
 
 
-@njit(inline="always", fastmath={"contract"})
-def _chain_one(q, k, rows, start):  # type: ignore[no-untyped-def]
-    """Pose k of q (N, n) through the chain, held in registers (a 12-tuple): the path
-    for a few poses, where the blocks' set-up would cost more than the poses."""
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _chain_one(qk, rows, start):  # type: ignore[no-untyped-def]
+    """The pose of joint variables qk (n,) through the chain, held in registers (a
+    12-tuple): the path for a few poses, where the blocks' set-up would cost more than
+    the poses."""
     T = (start[0], start[1], start[2], start[3], start[4], start[5],
          start[6], start[7], start[8], start[9], start[10], start[11])
-    for j in range(q.shape[1]):
+    for j in range(qk.shape[0]):
         row = rows[j]
         m9 = (row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8])
         if row[13] != 0.0:
             s, c = _sincos(row[12])
             r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = _step_m(
                 T, m9, row[9], row[10], row[11], s, c)
-            x = q[k, j]
+            x = qk[j]
             T = (r00, r01, r02, r10, r11, r12, r20, r21, r22,
                  px + x * r02, py + x * r12, pz + x * r22)
         elif row[14] != 0.0:
-            s, c = _sincos(q[k, j] + row[12])
+            s, c = _sincos(qk[j] + row[12])
             T = _step_rx(T, row[4], row[7], row[9], row[10], row[11], s, c)
         else:
-            s, c = _sincos(q[k, j] + row[12])
+            s, c = _sincos(qk[j] + row[12])
             T = _step_m(T, m9, row[9], row[10], row[11], s, c)
     return T
 
@@ -240,7 +268,7 @@ def fk_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
     if G < SMALL:
         for k in range(N):
             r = k // G
-            _write_pose(out[k], _chain_one(q, k, rows[r], ends[r, 0]), ends[r, 1])
+            _write_pose(out[k], _chain_one(q[k], rows[r], ends[r, 0]), ends[r, 1])
         return
     qt = np.empty((n, BLOCK))
     st = np.empty((12, BLOCK))
@@ -259,7 +287,7 @@ def fk_one_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
     path of :func:`fk_mdh` without the batch's views (per-call costs that dominate one
     pose). The caller allocates ``out``: NumPy's allocation is cheaper than boxing an
     array numba allocated."""
-    _write_pose(out, _chain_one(q[None], 0, rows[0], ends[0, 0]), ends[0, 1])
+    _write_pose(out, _chain_one(q, rows[0], ends[0, 0]), ends[0, 1])
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
@@ -348,16 +376,11 @@ def gravity_torques_mdh(q, off, M, pA, slide, base, mass, cog_all, load_mass, lp
                     for i in range(m):
                         _store(st, i, _joint(_load(st, i), x[i], offj, Mj, pA[r, j], True))
                 elif Mj[0, 0] == 1.0 and Mj[0, 2] == 0.0:
-                    ca, sa = Mj[1, 1], Mj[2, 1]
-                    for i in range(m):
-                        s, c = _sincos(x[i] + offj)
-                        _store(st, i, _step_rx(_load(st, i), ca, sa, pa0, pa1, pa2, s, c))
+                    _turn_rx_block(st, m, x, offj, Mj[1, 1], Mj[2, 1], pa0, pa1, pa2)
                 else:
                     m9 = (Mj[0, 0], Mj[0, 1], Mj[0, 2], Mj[1, 0], Mj[1, 1], Mj[1, 2],
                           Mj[2, 0], Mj[2, 1], Mj[2, 2])
-                    for i in range(m):
-                        s, c = _sincos(x[i] + offj)
-                        _store(st, i, _step_m(_load(st, i), m9, pa0, pa1, pa2, s, c))
+                    _turn_m_block(st, m, x, offj, m9, pa0, pa1, pa2)
                 rec = zoc[j]
                 g0, g1, g2 = cog[j, 0], cog[j, 1], cog[j, 2]
                 for i in range(m):
