@@ -133,6 +133,18 @@ def test_identification_kernel_with_prismatic_joints() -> None:
                                    atol=1e-12)
 
 
+def test_identification_out_and_threads_give_identical_numbers() -> None:
+    abb = _model(robometry.load_robot("abb-irb1410"))
+    q = random_q(abb, _threads.MIN_PARALLEL + 37, seed=7)
+    J1 = identification_jacobian(abb, q)
+    out = np.full_like(J1, np.nan)
+    assert identification_jacobian(abb, q, out=out, threads=2) is out
+    np.testing.assert_array_equal(out, J1)
+    np.testing.assert_array_equal(identification_jacobian(abb, q[5]), J1[5])  # cached program
+    with pytest.raises(KinematicsError, match="out= must be"):
+        identification_jacobian(abb, q[:3], out=np.empty((3, 6, 5)))
+
+
 # --- the NumPy reference --------------------------------------------------------------
 def _screw_columns(
     T_pre: np.ndarray, axis_local: int, revolute: bool, p_end: np.ndarray

@@ -1,4 +1,5 @@
-"""Fused numba kernels for the hot paths: forward kinematics and the geometric Jacobian.
+"""Fused numba kernels for the hot paths: forward kinematics, the geometric and the
+identification Jacobians.
 
 The chain is evaluated in modified D-H form (standard D-H models are converted
 exactly beforehand, see :mod:`robometry.robot.convert`). Row j of the chain is
@@ -189,7 +190,8 @@ def _turn_m_block(st, m, x, off, m9, pa0, pa1, pa2):  # type: ignore[no-untyped-
 @njit(cache=True, nogil=True, fastmath={"contract"})
 def _chain_block(q, k0, m, rows, start, qt, st, rec):  # type: ignore[no-untyped-def]
     """Poses st (12, B) = start · Π rows(q) of poses k0 … k0 + m − 1 of q (N, n); with
-    ``rec`` of shape (n, 6, B), also each joint's axis z_j and origin o_j."""
+    ``rec`` of shape (n, 6, B), also each joint's axis z_j and origin o_j, with
+    (n, 12, B) each joint's whole frame (as st)."""
     n = q.shape[1]
     for i in range(m):
         for j in range(n):
@@ -209,7 +211,11 @@ def _chain_block(q, k0, m, rows, start, qt, st, rec):  # type: ignore[no-untyped
             _turn_rx_block(st, m, x, off, ca, sa, pa0, pa1, pa2)
         else:
             _turn_m_block(st, m, x, off, m9, pa0, pa1, pa2)
-        if rec.shape[0] > 0:
+        if rec.shape[1] == 12:  # the whole frame
+            for t in range(12):
+                for i in range(m):
+                    rec[j, t, i] = st[t, i]
+        elif rec.shape[0] > 0:
             for i in range(m):
                 rec[j, 0, i], rec[j, 1, i], rec[j, 2, i] = st[2, i], st[5, i], st[8, i]
                 rec[j, 3, i], rec[j, 4, i], rec[j, 5, i] = st[9, i], st[10, i], st[11, i]
@@ -424,72 +430,99 @@ def gravity_torques_mdh(q, off, M, pA, slide, base, mass, cog_all, load_mass, lp
                     out[k0 + i, j] = rec[0, i] * ax + rec[1, i] * ay + rec[2, i] * az
 
 
+ID_BLOCK = 32  # poses per block of the identification kernel (≤ BLOCK; its frames stay in L1)
+
+
+@njit(nogil=True, fastmath={"contract"})
+def _turn(J, k, col, ux, uy, uz, dx, dy, dz):  # type: ignore[no-untyped-def]
+    """Column col of J[k] (6, P) = [u × d; u]: a rotation about the axis u, d the lever
+    from a point on the axis to the measuring point."""
+    J[k, 0, col] = uy * dz - uz * dy
+    J[k, 1, col] = uz * dx - ux * dz
+    J[k, 2, col] = ux * dy - uy * dx
+    J[k, 3, col], J[k, 4, col], J[k, 5, col] = ux, uy, uz
+
+
+@njit(nogil=True, fastmath={"contract"})
+def _slide(J, k, col, ux, uy, uz):  # type: ignore[no-untyped-def]
+    """Column col of J[k] (6, P) = [u; 0]: a translation along u."""
+    J[k, 0, col], J[k, 1, col], J[k, 2, col] = ux, uy, uz
+    J[k, 3, col] = J[k, 4, col] = J[k, 5, col] = 0.0
+
+
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def identification_chain(q, prog, out):  # type: ignore[no-untyped-def]
+def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-untyped-def]
     """Derivatives out (N, 6, P) of the measuring-point pose with respect to each
     kinematic parameter, for joint variables q (N, n).
 
-    ``prog`` (L, 6) lists the chain as elementary motions from the world to the
-    measuring point, one per parameter: [kind (0–2 rotation about local x/y/z, 3–5
-    translation along it), constant value [rad, m], its cos, its sin, index of the
-    joint whose variable adds to it (−1: none), output column (−1: a constant motion,
-    no parameter: none)]. A rotation's column is
-    [u × (p − o); u], a translation's [u; 0], with u the motion's axis and o the origin
-    of the frame it acts in, p the measuring point."""
-    N = q.shape[0]
-    L = prog.shape[0]
-    fr = np.empty((L, 6))
-    for k in range(N):
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
-        px, py, pz = 0.0, 0.0, 0.0
-        for step in range(L):
-            kind = int(prog[step, 0])
-            joint = int(prog[step, 4])
-            ax = kind % 3
-            if ax == 0:
-                ux, uy, uz = r00, r10, r20
-            elif ax == 1:
-                ux, uy, uz = r01, r11, r21
-            else:
-                ux, uy, uz = r02, r12, r22
-            fr[step, 0], fr[step, 1], fr[step, 2] = ux, uy, uz
-            fr[step, 3], fr[step, 4], fr[step, 5] = px, py, pz
-            if kind >= 3:
-                dist = prog[step, 1] + (q[k, joint] if joint >= 0 else 0.0)
-                px += dist * ux
-                py += dist * uy
-                pz += dist * uz
-                continue
-            if joint >= 0:
-                s, c = _sincos(prog[step, 1] + q[k, joint])
-            else:
-                c, s = prog[step, 2], prog[step, 3]
-                if s == 0.0 and c == 1.0:
-                    continue
-            if ax == 0:  # columns 1, 2 turn: R · Rx
-                r01, r02 = c * r01 + s * r02, c * r02 - s * r01
-                r11, r12 = c * r11 + s * r12, c * r12 - s * r11
-                r21, r22 = c * r21 + s * r22, c * r22 - s * r21
-            elif ax == 1:  # R · Ry
-                r00, r02 = c * r00 - s * r02, s * r00 + c * r02
-                r10, r12 = c * r10 - s * r12, s * r10 + c * r12
-                r20, r22 = c * r20 - s * r22, s * r20 + c * r22
-            else:  # R · Rz
-                r00, r01 = c * r00 + s * r01, c * r01 - s * r00
-                r10, r11 = c * r10 + s * r11, c * r11 - s * r10
-                r20, r21 = c * r20 + s * r21, c * r21 - s * r20
-        J = out[k]
-        for step in range(L):
-            col = int(prog[step, 5])
-            if col < 0:
-                continue
-            ux, uy, uz = fr[step, 0], fr[step, 1], fr[step, 2]
-            if prog[step, 0] >= 3.0:
-                J[0, col], J[1, col], J[2, col] = ux, uy, uz
-                J[3, col] = J[4, col] = J[5, col] = 0.0
-                continue
-            dx, dy, dz = px - fr[step, 3], py - fr[step, 4], pz - fr[step, 5]
-            J[0, col] = uy * dz - uz * dy
-            J[1, col] = uz * dx - ux * dz
-            J[2, col] = ux * dy - uy * dx
-            J[3, col], J[4, col], J[5, col] = ux, uy, uz
+    The chain is the FK chain of one robot (``rows`` (n, ROW), ``ends`` (2, 12) =
+    [base, tool], as in :func:`fk_mdh`), with MDH frames F_0 = base, F_1 … F_n. Each
+    parameter is one elementary motion, so its column is a screw: ``[u × (p − o); u]``
+    for a rotation about the axis u through o, ``[u; 0]`` for a translation along u,
+    p the measuring point. Joint parameters come in one group per frame F_k
+    (``groups`` (n + 1, 8) = [cos α, sin α, a, then the output columns of α, a, β,
+    θ, d], −1 for none): α turns about x_k through o_k, a slides along x_k, β turns
+    about cos α · y_k + sin α · z_k through o_k + a x_k, and θ (about) and d (along)
+    take the z axis of F_{k+1} through that same point. ``fixed`` (12, 4) = [axis,
+    column] of the base's x, y, z, rx, ry, rz (world axes; the rotations through
+    the base origin) and of the tool's (axes in F_n; the rotations through p)."""
+    N, n = q.shape
+    B = ID_BLOCK
+    qt = np.empty((n, B))
+    st = np.empty((12, BLOCK))
+    fr = np.empty((n + 1, 12, B))  # F_0 (the base) … F_n
+    start, tl = ends[0], ends[1]
+    for t in range(12):
+        for i in range(B):
+            fr[0, t, i] = start[t]
+    for k0 in range(0, N, B):
+        m = min(B, N - k0)
+        _chain_block(q, k0, m, rows, start, qt, st, fr[1:])
+        last = fr[n]
+        for i in range(m):
+            k = k0 + i
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = _load(last, i)
+            ex = r00 * tl[9] + r01 * tl[10] + r02 * tl[11] + px  # the measuring point p
+            ey = r10 * tl[9] + r11 * tl[10] + r12 * tl[11] + py
+            ez = r20 * tl[9] + r21 * tl[10] + r22 * tl[11] + pz
+            for f in range(6):
+                col = int(fixed[f, 3])
+                ux, uy, uz = fixed[f, 0], fixed[f, 1], fixed[f, 2]
+                if f < 3:
+                    _slide(out, k, col, ux, uy, uz)
+                else:
+                    _turn(out, k, col, ux, uy, uz, ex - start[9], ey - start[10], ez - start[11])
+            for f in range(6, 12):
+                col = int(fixed[f, 3])
+                cx, cy, cz = fixed[f, 0], fixed[f, 1], fixed[f, 2]
+                ux = r00 * cx + r01 * cy + r02 * cz
+                uy = r10 * cx + r11 * cy + r12 * cz
+                uz = r20 * cx + r21 * cy + r22 * cz
+                if f < 9:
+                    _slide(out, k, col, ux, uy, uz)
+                else:  # through p itself: no lever
+                    _turn(out, k, col, ux, uy, uz, 0.0, 0.0, 0.0)
+            for g in range(n + 1):
+                xx, xy, xz = fr[g, 0, i], fr[g, 3, i], fr[g, 6, i]
+                px, py, pz = fr[g, 9, i], fr[g, 10, i], fr[g, 11, i]
+                ca, sa, a = groups[g, 0], groups[g, 1], groups[g, 2]
+                ox, oy, oz = px + a * xx, py + a * xy, pz + a * xz  # o_k + a x_k
+                col = int(groups[g, 3])
+                if col >= 0:
+                    _turn(out, k, col, xx, xy, xz, ex - px, ey - py, ez - pz)
+                col = int(groups[g, 4])
+                if col >= 0:
+                    _slide(out, k, col, xx, xy, xz)
+                col = int(groups[g, 5])
+                if col >= 0:
+                    _turn(out, k, col, ca * fr[g, 1, i] + sa * fr[g, 2, i],
+                          ca * fr[g, 4, i] + sa * fr[g, 5, i], ca * fr[g, 7, i] + sa * fr[g, 8, i],
+                          ex - ox, ey - oy, ez - oz)
+                if g < n:
+                    zx, zy, zz = fr[g + 1, 2, i], fr[g + 1, 5, i], fr[g + 1, 8, i]
+                    col = int(groups[g, 6])
+                    if col >= 0:
+                        _turn(out, k, col, zx, zy, zz, ex - ox, ey - oy, ez - oz)
+                    col = int(groups[g, 7])
+                    if col >= 0:
+                        _slide(out, k, col, zx, zy, zz)

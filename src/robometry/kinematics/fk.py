@@ -154,7 +154,7 @@ def kernel_chain(model: RobotModel, q: FloatArray, kinematic_vectors: ArrayLike 
     return packed(kernel_constants(model, q, kinematic_vectors))
 
 
-def _output(out: FloatArray | None, shape: tuple[int, ...]) -> FloatArray:
+def output_array(out: FloatArray | None, shape: tuple[int, ...]) -> FloatArray:
     """``out`` checked to be a writable C-contiguous float64 array of ``shape``, or a
     new one."""
     if out is None:
@@ -218,7 +218,7 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     c = kernel_chain(model, qa, kinematic_vectors)
     qb, lead = as_joint_batch(model, qa)
     ends = c.flange if flange else c.tool
-    res = _output(out, (*lead, 3) if positions else (*lead, 4, 4))
+    res = output_array(out, (*lead, 3) if positions else (*lead, 4, 4))
     flat = res.reshape(qb.shape[0], *res.shape[len(lead):])
     kernel = _kernels.fk_positions_mdh if positions else _kernels.fk_mdh
     _threads.run_split(kernel, qb, c.rows, ends, flat, _threads.thread_count(threads))

@@ -15,14 +15,23 @@ Orientation rows are the small rotation vector δφ in the base frame, i.e.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike
 
 from robometry.errors import KinematicsError
 from robometry.kinematics import _kernels, _threads
-from robometry.kinematics.fk import as_joint_batch, joint_axes, kernel_chain, link_frames
+from robometry.kinematics.fk import (
+    as_joint_batch,
+    joint_axes,
+    kernel_chain,
+    link_frames,
+    output_array,
+)
+from robometry.robot.description import FRAME_PARAMETERS
 from robometry.robot.description import RobotDescription as RobotModel
-from robometry.spatial import FloatArray
+from robometry.spatial import FloatArray, roty, rotz
 
 
 def geometric_jacobian(model: RobotModel, q: ArrayLike, *, flange: bool = False,
@@ -66,64 +75,66 @@ def point_jacobian(model: RobotModel, q: ArrayLike, link: int, point_m: ArrayLik
     return J
 
 
-_ROT = {"x": 0, "y": 1, "z": 2}
+@dataclass(frozen=True)
+class _Program:
+    """The parameters of a model laid out for ``_kernels.identification_chain``: its
+    FK chain (``rows``, ``ends``), one group of joint parameters per MDH frame
+    (``groups``) and the base and tool axes (``fixed``)."""
+
+    rows: FloatArray
+    ends: FloatArray
+    groups: FloatArray
+    fixed: FloatArray
+    n_parameters: int
 
 
-def _program(model: RobotModel) -> FloatArray:
-    """The chain of ``model`` from the world to its measuring point as elementary motions,
-    one per kinematic parameter, in the layout of ``_kernels.identification_chain``."""
+_PROGRAM_ATTRIBUTE = "_identification_program"
+
+
+def _program(model: RobotModel) -> _Program:
+    """The identification program of ``model``, built once per model object (models are
+    immutable; as the FK constants, see ``fk._cached``).
+
+    Frame F_k (k = 0 … n: the base, then the MDH frame of each joint, standard D-H
+    chains converted as for FK) carries the group of the motions Rx(α) Tx(a) Ry(β)
+    that follow it and the Rz(θ) Tz(d) of the next row: in modified D-H they are all
+    joint k + 1's; in standard D-H, where a row is Rz(θ) Tz(d) Tx(a) Rx(α) Ry(β),
+    α, a, β after F_k are joint k's (k ≥ 1) and θ, d joint k + 1's."""
+    cached: _Program | None = getattr(model, _PROGRAM_ATTRIBUTE, None)
+    if cached is not None:
+        return cached
     names = model.parameter_names
-    steps: list[tuple[int, float, int, str]] = []  # kind, value, joint or −1, parameter
-
-    def rot(axis: str, value: float, name: str, joint: int = -1) -> None:
-        steps.append((_ROT[axis], value, joint, name))
-
-    def move(axis: str, value: float, name: str, joint: int = -1) -> None:
-        steps.append((3 + _ROT[axis], value, joint, name))
-
-    # base: Trans(x, y, z) · Rz(c) · Ry(b) · Rx(a), in the world frame
-    xb = model.base
-    for k, axis in enumerate("xyz"):
-        move(axis, xb[k], f"base.{axis}")
-    rot("z", xb[5], "base.rz")
-    rot("y", xb[4], "base.ry")
-    rot("x", xb[3], "base.rx")
-    for i in range(model.n_joints):
-        j = i + 1
-        turns, slides = (-1, i) if model.joint_types[i] == "prismatic" else (i, -1)
-        if model.convention == "mdh":  # Rx(alpha) Tx(a) Ry(beta) Rz(theta) Tz(d)
-            rot("x", model.alpha[i], f"alpha{j}")
-            move("x", model.a[i], f"a{j}")
-            rot("y", model.beta[i], f"beta{j}")
-            rot("z", model.theta[i], f"theta{j}", turns)
-            move("z", model.d[i], f"d{j}", slides)
-        else:  # Rz(theta) Tz(d) Tx(a) Rx(alpha) Ry(beta)
-            rot("z", model.theta[i], f"theta{j}", turns)
-            move("z", model.d[i], f"d{j}", slides)
-            move("x", model.a[i], f"a{j}")
-            rot("x", model.alpha[i], f"alpha{j}")
-            rot("y", model.beta[i], f"beta{j}")
-    # flange (constant, no parameter: column −1), then the tool, each
-    # Trans(x, y, z) · Rz · Ry · Rx
-    xf = model.flange
-    for k, axis in enumerate("xyz"):
-        move(axis, xf[k], "")
-    rot("z", xf[5], "")
-    rot("y", xf[4], "")
-    rot("x", xf[3], "")
-    xt = model.tool
-    for k, axis in enumerate("xyz"):
-        move(axis, xt[k], f"tool.{axis}")
-    rot("z", xt[5], "tool.rz")
-    rot("y", xt[4], "tool.ry")
-    rot("x", xt[3], "tool.rx")
-    kind, value, joint = (np.array([st[i] for st in steps], dtype=np.float64) for i in range(3))
-    column = np.array([names.index(st[3]) if st[3] else -1 for st in steps], dtype=np.float64)
-    return np.ascontiguousarray(np.stack([kind, value, np.cos(value), np.sin(value), joint,
-                                          column], axis=1))
+    n = model.n_joints
+    chain = kernel_chain(model, np.empty((0, n)), None)
+    col = names.index
+    groups = np.zeros((n + 1, 8))
+    groups[:, 0] = 1.0  # cos α of a group without α
+    groups[:, 3:] = -1.0
+    for k in range(n + 1):
+        head = k + 1 if model.convention == "mdh" else k  # the joint of α, a, β
+        if 1 <= head <= n:
+            alpha = model.alpha[head - 1]
+            groups[k, :6] = (np.cos(alpha), np.sin(alpha), model.a[head - 1],
+                             col(f"alpha{head}"), col(f"a{head}"), col(f"beta{head}"))
+        if k < n:
+            groups[k, 6:] = col(f"theta{k + 1}"), col(f"d{k + 1}")
+    fixed = np.zeros((12, 4))
+    for frame, R, x in (("base", np.eye(3), model.base),
+                        ("tool", chain.chain.flange[0, :3, :3], model.tool)):
+        # Trans(x, y, z) along R's axes, then Rz(c) · Ry(b) · Rx(a): about z, the new y,
+        # the newest x
+        Rz = R @ rotz(x[5])
+        axes = (R[:, 0], R[:, 1], R[:, 2], Rz @ roty(x[4])[:, 0], Rz[:, 1], R[:, 2])
+        first = 0 if frame == "base" else 6
+        for f, (axis, name) in enumerate(zip(axes, FRAME_PARAMETERS, strict=True)):
+            fixed[first + f] = (*axis, names.index(f"{frame}.{name}"))
+    program = _Program(chain.rows[0], chain.tool[0], groups, fixed, len(names))
+    object.__setattr__(model, _PROGRAM_ATTRIBUTE, program)
+    return program
 
 
-def identification_jacobian(model: RobotModel, q: ArrayLike) -> FloatArray:
+def identification_jacobian(model: RobotModel, q: ArrayLike, *, out: FloatArray | None = None,
+                            threads: int | None = None) -> FloatArray:
     """Derivatives (..., 6, P) of the measuring-point pose with respect to the P
     kinematic parameters ``model.parameter_names`` (SI units: m and rad).
 
@@ -133,9 +144,17 @@ def identification_jacobian(model: RobotModel, q: ArrayLike) -> FloatArray:
     o the origin of the frame where the parameter acts (fused kernel,
     :func:`robometry.kinematics._kernels.identification_chain`). For a prismatic joint
     the joint variable adds to d, and theta is a constant rotation of the row.
+    ``out`` (a C-contiguous float64 array of the result's shape, returned) and
+    ``threads`` as in :func:`robometry.kinematics.fk`: at 8 · 6 · P bytes per pose the
+    result is large, and writing fresh memory costs as much as computing it.
     """
     qb, lead = as_joint_batch(model, q)
-    P = len(model.parameter_names)
-    out = np.empty((qb.shape[0], 6, P))
-    _kernels.identification_chain(qb, _program(model), out)
-    return out.reshape(*lead, 6, P)
+    p = _program(model)
+    res = output_array(out, (*lead, 6, p.n_parameters))
+    flat = res.reshape(qb.shape[0], 6, p.n_parameters)
+
+    def work(a: int, b: int) -> None:
+        _kernels.identification_chain(qb[a:b], p.rows, p.ends, p.groups, p.fixed, flat[a:b])
+
+    _threads.run_slices(work, qb.shape[0], _threads.thread_count(threads))
+    return res
