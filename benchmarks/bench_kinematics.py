@@ -10,9 +10,11 @@ For the ABB IRB 1410 and the UR5, in one run:
    turn — robometry ``fk`` (fresh result, ``out=``, positions only, all cores),
    RTB's compiled ``ets().eval`` (batched, same N), pinocchio
    ``forwardKinematics`` + ``updateFramePlacements`` in a Python loop over a subset,
-   robometry's geometric and identification Jacobians — and the physical limits
-   on this machine: the vectorised sin/cos alone (6 pairs per 6-axis pose) and writing
-   the (N, 4, 4) result memory. Min and median over the rounds; every route's result
+   robometry's geometric and identification Jacobians (fresh result, ``out=``, all
+   cores) — and the physical limits on this machine: the vectorised sin/cos alone (6
+   pairs per 6-axis pose) and writing the (N, 4, 4), (N, 6, 6) and (N, 6, P) results'
+   memory (a flat loop; the last also into a fresh array, whose pages the system must
+   first supply, as for every fresh result). Min and median over the rounds; every route's result
    is checked against robometry's NumPy chain (``link_frames``), the residual shown.
 2. **One pose per call**: ``robot.fk(q)`` against pinocchio's per-call FK with the frame
    update and RTB ``ets().eval(q)``, interleaved, min and median of rounds of 200 calls.
@@ -179,6 +181,14 @@ def _sincos_only(x, out):  # type: ignore[no-untyped-def]
         out[k] = s + c
 
 
+@njit(cache=True, nogil=True)
+def _fill(out):  # type: ignore[no-untyped-def]
+    """out[...] = 1 in one flat loop: the write-only rate of a result of out's size."""
+    flat = out.reshape(-1)
+    for k in range(flat.shape[0]):
+        flat[k] = 1.0
+
+
 def interleaved(routes: dict[str, Callable[[], Any]], rounds: int) -> dict[str, list[float]]:
     """Seconds of each route in each of ``rounds`` rounds; in every round the routes run
     once each, in turn (after one warm-up call each), so load changes hit all alike."""
@@ -208,6 +218,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
     ref = link_frames(model, Q)[:, -1] @ model.tool_T
     out = np.empty((n, 4, 4))
     pos = np.empty((n, 3))
+    n_par = len(model.parameter_names)
+    jac_out = np.empty((n, 6, model.n_joints))
+    id_out = np.empty((n_id, 6, n_par))
     angles = (Q + model.theta).ravel()
     trig = np.empty_like(angles)
 
@@ -230,10 +243,18 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         f"geometric Jacobian, {cores} threads": lambda: geometric_jacobian(model, Q,
                                                                             threads=cores),
         "identification Jacobian": lambda: identification_jacobian(model, Q[:n_id]),
+        "identification Jacobian out=": lambda: identification_jacobian(model, Q[:n_id],
+                                                                        out=id_out),
+        f"identification Jacobian out=, {cores} threads": lambda: identification_jacobian(
+            model, Q[:n_id], out=id_out, threads=cores),
         "limit: sin+cos alone": lambda: _sincos_only(angles, trig),
         "limit: write (N,4,4)": lambda: out.fill(0.0),
+        "limit: write (N,6,6)": lambda: _fill(jac_out),
+        "limit: write (N,6,P)": lambda: _fill(id_out),
+        "limit: write (N,6,P), fresh array": lambda: _fill(np.empty(id_out.shape)),
     }
-    work = {"pinocchio loop": n_pin, "identification Jacobian": n_id}
+    work = {"pinocchio loop": n_pin}
+    work.update({k: n_id for k in routes if "identification" in k or "(N,6,P)" in k})
     residual = {
         "fk": pose_residual(fk(model, Q), ref),
         "fk out=": pose_residual(fk(model, Q, out=np.empty((n, 4, 4))), ref),
@@ -249,6 +270,11 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
     residual["geometric Jacobian"] = float(np.abs(Jg - J_pin).max())
     residual[f"geometric Jacobian, {cores} threads"] = float(
         np.abs(geometric_jacobian(model, Q, threads=cores) - geometric_jacobian(model, Q)).max())
+    J_id = identification_jacobian(model, Q[:n_id])
+    residual["identification Jacobian out="] = float(np.abs(
+        identification_jacobian(model, Q[:n_id], out=np.empty_like(J_id)) - J_id).max())
+    residual[f"identification Jacobian out=, {cores} threads"] = float(np.abs(
+        identification_jacobian(model, Q[:n_id], threads=cores) - J_id).max())
     times = interleaved(routes, rounds)
     print(f"\n== {name}: batched, N = {n}, {rounds} interleaved rounds ==")
     rows: list[Row] = []
@@ -260,8 +286,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         if key == "limit: sin+cos alone":
             what = f"{6 * n / min(v) / 1e6:.0f} M sin+cos pairs/s → {fmt_rate(rate[key])} " \
                    "poses (6 pairs per pose)"
-        elif key == "limit: write (N,4,4)":
-            what = f"{128 * n / min(v) / 1e9:.1f} GB/s → {fmt_rate(rate[key])} poses"
+        elif key.startswith("limit: write"):
+            size = {"(N,4,4)": 128, "(N,6,6)": 48 * model.n_joints}.get(key[13:20], 48 * n_par)
+            what = f"{size * m / min(v) / 1e9:.1f} GB/s → {fmt_rate(rate[key])} poses"
         else:
             what = f"min {fmt_rate(m / min(v))}, median {fmt_rate(m / float(np.median(v)))}"
         print(f"  {key:34s} {what}{res_text}")
@@ -278,19 +305,29 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
          "≥ 1.7× on 2 free cores", rate[f"fk out=, {cores} threads"] / one >= 1.7),
         ("geometric Jacobian, one thread (/s)", rate["geometric Jacobian"], "≥ 10 M/s",
          rate["geometric Jacobian"] >= 10e6),
-        ("identification Jacobian, one thread (/s)", rate["identification Jacobian"],
-         "≥ 3 M/s", rate["identification Jacobian"] >= 3e6),
+        ("identification Jacobian, one thread, fresh result (/s)",
+         rate["identification Jacobian"], "≥ 3 M/s", rate["identification Jacobian"] >= 3e6),
+        ("identification Jacobian, one thread, out= (/s)",
+         rate["identification Jacobian out="], "≥ 3 M/s",
+         rate["identification Jacobian out="] >= 3e6),
     ]
     trig_poses = rate["limit: sin+cos alone"]  # the 6 sin+cos pairs of a 6-axis pose
     write_poses = rate["limit: write (N,4,4)"]
     rows.append(Row(name, "distance to the limits: FK one thread, out=",
                     f"{100 * one / trig_poses:.0f} % of the sin/cos-only rate, "
                     f"{100 * one / write_poses:.0f} % of the write-only rate", "", "", "", None))
-    id_bytes = 6 * len(model.parameter_names) * 8
-    id_limit = write_poses * 128 / id_bytes
-    rows.append(Row(name, "distance to the limits: identification Jacobian",
-                    f"{100 * rate['identification Jacobian'] / id_limit:.0f} % of the write-only "
-                    f"rate of its {id_bytes} B per pose ({fmt_rate(id_limit)})", "", "", "",
+    geo_limit = rate["limit: write (N,6,6)"]
+    rows.append(Row(name, "distance to the limits: geometric Jacobian, one thread",
+                    f"{100 * rate['geometric Jacobian'] / geo_limit:.0f} % of the write-only "
+                    f"rate of its {48 * model.n_joints} B per pose ({fmt_rate(geo_limit)}), "
+                    f"{100 * rate['geometric Jacobian'] / trig_poses:.0f} % of the "
+                    "sin/cos-only rate", "", "", "", None))
+    id_limit, id_fresh = rate["limit: write (N,6,P)"], rate["limit: write (N,6,P), fresh array"]
+    rows.append(Row(name, "distance to the limits: identification Jacobian, one thread",
+                    f"out=: {100 * rate['identification Jacobian out='] / id_limit:.0f} % of the "
+                    f"write-only rate of its {48 * n_par} B per pose ({fmt_rate(id_limit)}); "
+                    f"fresh result: {100 * rate['identification Jacobian'] / id_fresh:.0f} % of "
+                    f"the rate of filling a fresh array ({fmt_rate(id_fresh)})", "", "", "",
                     None))
     for metric, value, target, met in targets:
         text = f"{value:.2f}×" if "vs" in metric else fmt_rate(value)

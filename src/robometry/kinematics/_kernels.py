@@ -485,44 +485,42 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
             ex = r00 * tl[9] + r01 * tl[10] + r02 * tl[11] + px  # the measuring point p
             ey = r10 * tl[9] + r11 * tl[10] + r12 * tl[11] + py
             ez = r20 * tl[9] + r21 * tl[10] + r22 * tl[11] + pz
-            for f in range(6):
-                col = int(fixed[f, 3])
-                ux, uy, uz = fixed[f, 0], fixed[f, 1], fixed[f, 2]
-                if f < 3:
-                    _slide(out, k, col, ux, uy, uz)
-                else:
-                    _turn(out, k, col, ux, uy, uz, ex - start[9], ey - start[10], ez - start[11])
-            for f in range(6, 12):
+            for f in range(12):
                 col = int(fixed[f, 3])
                 cx, cy, cz = fixed[f, 0], fixed[f, 1], fixed[f, 2]
-                ux = r00 * cx + r01 * cy + r02 * cz
-                uy = r10 * cx + r11 * cy + r12 * cz
-                uz = r20 * cx + r21 * cy + r22 * cz
-                if f < 9:
+                if f < 6:  # a world axis; the rotations through the base origin
+                    ux, uy, uz = cx, cy, cz
+                    dx, dy, dz = ex - start[9], ey - start[10], ez - start[11]
+                else:  # an axis of F_n; the rotations through p itself
+                    ux = r00 * cx + r01 * cy + r02 * cz
+                    uy = r10 * cx + r11 * cy + r12 * cz
+                    uz = r20 * cx + r21 * cy + r22 * cz
+                    dx = dy = dz = 0.0
+                if f % 6 < 3:
                     _slide(out, k, col, ux, uy, uz)
-                else:  # through p itself: no lever
-                    _turn(out, k, col, ux, uy, uz, 0.0, 0.0, 0.0)
+                else:
+                    _turn(out, k, col, ux, uy, uz, dx, dy, dz)
             for g in range(n + 1):
                 xx, xy, xz = fr[g, 0, i], fr[g, 3, i], fr[g, 6, i]
                 px, py, pz = fr[g, 9, i], fr[g, 10, i], fr[g, 11, i]
                 ca, sa, a = groups[g, 0], groups[g, 1], groups[g, 2]
+                yx = ca * fr[g, 1, i] + sa * fr[g, 2, i]  # y_k turned by α
+                yy = ca * fr[g, 4, i] + sa * fr[g, 5, i]
+                yz = ca * fr[g, 7, i] + sa * fr[g, 8, i]
+                h = min(g + 1, n)  # F_n has no next frame, nor θ, d columns
+                zx, zy, zz = fr[h, 2, i], fr[h, 5, i], fr[h, 8, i]
                 ox, oy, oz = px + a * xx, py + a * xy, pz + a * xz  # o_k + a x_k
-                col = int(groups[g, 3])
-                if col >= 0:
-                    _turn(out, k, col, xx, xy, xz, ex - px, ey - py, ez - pz)
-                col = int(groups[g, 4])
-                if col >= 0:
-                    _slide(out, k, col, xx, xy, xz)
-                col = int(groups[g, 5])
-                if col >= 0:
-                    _turn(out, k, col, ca * fr[g, 1, i] + sa * fr[g, 2, i],
-                          ca * fr[g, 4, i] + sa * fr[g, 5, i], ca * fr[g, 7, i] + sa * fr[g, 8, i],
-                          ex - ox, ey - oy, ez - oz)
-                if g < n:
-                    zx, zy, zz = fr[g + 1, 2, i], fr[g + 1, 5, i], fr[g + 1, 8, i]
-                    col = int(groups[g, 6])
-                    if col >= 0:
-                        _turn(out, k, col, zx, zy, zz, ex - ox, ey - oy, ez - oz)
-                    col = int(groups[g, 7])
-                    if col >= 0:
+                for slot in range(5):  # α, a, β, θ, d
+                    col = int(groups[g, 3 + slot])
+                    if col < 0:
+                        continue
+                    if slot == 1:
+                        _slide(out, k, col, xx, xy, xz)
+                    elif slot == 4:
                         _slide(out, k, col, zx, zy, zz)
+                    elif slot == 0:
+                        _turn(out, k, col, xx, xy, xz, ex - px, ey - py, ez - pz)
+                    elif slot == 2:
+                        _turn(out, k, col, yx, yy, yz, ex - ox, ey - oy, ez - oz)
+                    else:
+                        _turn(out, k, col, zx, zy, zz, ex - ox, ey - oy, ez - oz)
