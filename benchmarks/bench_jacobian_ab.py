@@ -5,14 +5,15 @@ Usage (one command; ``--old`` is any git revision of this repository)::
     python benchmarks/bench_jacobian_ab.py --old ae75207 [--n 100000] [--n-id 20000] [--rounds 9]
 
 The earlier revision's ``kinematics/_kernels.py`` and ``kinematics/jacobian.py`` are read
-with ``git show`` and loaded as separate modules (their numba cache goes to a temporary
-folder). For the ABB IRB 1410 and the UR5, every round times each route once, in turn:
-the geometric Jacobian kernel (N poses, preallocated result), the identification
-Jacobian through its public function (fresh result, as the old one had no ``out=``) and
-its kernel alone (preallocated result), and one pose per call of the identification
-Jacobian. Times are CPU seconds of the calling thread (``time.thread_time``), which a
-shared machine disturbs less than wall time; min and median over the rounds, and the
-largest difference between old and new results.
+with ``git show`` and loaded as separate modules from a temporary folder (their numba
+cache beside them). For the ABB IRB 1410 and the UR5, every round times each route once,
+in turn: the geometric Jacobian kernel (N poses, preallocated result), the
+identification Jacobian through its public function (fresh result, as the old one had
+no ``out=``) and its kernel alone (preallocated result; also 10 × 1000 poses, whose
+2 MB result stays in cache), and one pose per call of the identification Jacobian.
+Times are CPU seconds of the calling thread (``time.thread_time``), which a shared
+machine disturbs less than wall time; min and median over the rounds, and the largest
+difference between old and new results.
 """
 
 from __future__ import annotations
@@ -84,7 +85,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=9)
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        os.environ["NUMBA_CACHE_DIR"] = tmp  # read at the old modules' first compilation
         old_k, old_j = load_old(args.old, Path(tmp))
         print(f"old = {args.old}, load average {os.getloadavg()[0]:.1f} on "
               f"{os.cpu_count()} cores at the start; CPU time of the calling thread")
@@ -124,6 +124,12 @@ def run_robot(name: str, old_k: ModuleType, old_j: ModuleType, args: argparse.Na
         "identification, preallocated, new": (
             lambda: _kernels.identification_chain(Qi, prog.rows, prog.ends, prog.groups,
                                                   prog.fixed, id_new), args.n_id),
+        "identification, N = 1000 (result in cache), old": (
+            lambda: [old_identification(Q[:1000], id_old[:1000]) for _ in range(10)], 10_000),
+        "identification, N = 1000 (result in cache), new": (
+            lambda: [_kernels.identification_chain(Q[:1000], prog.rows, prog.ends, prog.groups,
+                                                   prog.fixed, id_new[:1000])
+                     for _ in range(10)], 10_000),
         "identification, one pose per call, old": (
             lambda: [old_identification(Q[k]) for k in range(calls)], calls),
         "identification, one pose per call, new": (
@@ -140,10 +146,10 @@ def run_robot(name: str, old_k: ModuleType, old_j: ModuleType, args: argparse.Na
         else:
             text = (f"min {count / min(v) / 1e6:.3f} M/s, "
                     f"median {count / float(np.median(v)) / 1e6:.3f} M/s")
-        print(f"  {key:42s} {text}")
+        print(f"  {key:48s} {text}")
         if key.endswith(", new"):
             old = times[key[:-3] + "old"]
-            print(f"  {'':42s} new/old: {min(old) / min(v):.2f}× (min), "
+            print(f"  {'':48s} new/old: {min(old) / min(v):.2f}× (min), "
                   f"{float(np.median(old)) / float(np.median(v)):.2f}× (median)")
     print(f"  max |new − old|: geometric {np.abs(geo_new - geo_old).max():.1e}, identification "
           f"{np.abs(identification_jacobian(model, Qi) - old_identification(Qi)).max():.1e}")
