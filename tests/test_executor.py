@@ -21,9 +21,12 @@ from robometry.executor import (
     DaskExecutor,
     Executor,
     SerialExecutor,
+    ThreadExecutor,
     chunk_slices,
+    default_executor,
     open_executor,
 )
+from robometry.kinematics._threads import thread_count
 from robometry.simulation.errors import load_errors
 from robometry.stiffness import Payload
 
@@ -41,6 +44,33 @@ def test_serial_executor_keeps_chunk_order_and_reports_progress() -> None:
                                lambda done, total: calls.append((done, total)))
     assert out == [5.0, 50.0, 149.0, 81.0]
     assert calls == [(3, 10), (6, 10), (9, 10), (10, 10)]
+
+
+def test_thread_executor_keeps_chunk_order_whatever_finishes_first() -> None:
+    delays = [0.05, 0.0, 0.03, 0.0, 0.01]
+
+    def chunk(i: int) -> tuple[int, int]:
+        time.sleep(delays[i])  # later chunks finish first
+        return i, thread_count()
+
+    calls: list[tuple[int, int]] = []
+    out = ThreadExecutor(2).map(chunk, range(5), [2, 2, 2, 2, 1],
+                                lambda done, total: calls.append((done, total)))
+    assert [i for i, _ in out] == [0, 1, 2, 3, 4]
+    assert {t for _, t in out} == {1}  # a chunk's kernels stay on its own thread
+    assert [total for _, total in calls] == [9] * 5 and calls[-1][0] == 9
+    assert sorted(done for done, _ in calls) == [done for done, _ in calls]
+
+
+def test_robometry_threads_chooses_the_default_executor(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    monkeypatch.delenv("ROBOMETRY_THREADS", raising=False)
+    assert isinstance(default_executor(), SerialExecutor)
+    assert isinstance(open_executor(None), SerialExecutor)
+    monkeypatch.setenv("ROBOMETRY_THREADS", "2")
+    ex = open_executor(None)
+    assert isinstance(ex, ThreadExecutor) and ex.workers == 2
+    assert thread_count() == 2  # outside a chunk the kernels split as before
 
 
 @pytest.mark.parametrize("spec", ["local:0", "local:two", "localhost 8786", "local"])
@@ -64,7 +94,7 @@ def cluster() -> Iterator[Executor]:
         yield ex
 
 
-def test_chunking_and_a_local_cluster_leave_the_numbers_unchanged(cluster: Executor) -> None:
+def test_chunks_threads_and_a_local_cluster_leave_the_numbers_unchanged(cluster: Executor) -> None:
     abb = robometry.load_robot("abb-irb1410").with_tool(np.array([0.03, 0.0, 0.12, 0, 0, 0]))
     errors = load_errors("paper", abb)
     load = Payload(5.0, np.array([0.03, 0.0, 0.06]))
@@ -79,12 +109,12 @@ def test_chunking_and_a_local_cluster_leave_the_numbers_unchanged(cluster: Execu
         return [wmap.sensitivity, wmap.positions, mc.AP_P, mc.RP_l]
 
     reference = sweeps(None, 1000)
-    for got in (sweeps(None, 7), sweeps(cluster, 7)):
+    for got in (sweeps(None, 7), sweeps(ThreadExecutor(2), 7), sweeps(cluster, 7)):
         for a, b in zip(reference, got, strict=True):
             np.testing.assert_array_equal(a, b)
 
 
-def test_sobol_json_is_the_same_serial_and_on_local_2(cluster: Executor) -> None:
+def test_sobol_json_is_the_same_serial_on_threads_and_on_local_2(cluster: Executor) -> None:
     abb = robometry.load_robot("abb-irb1410").with_tool(np.array([0.03, 0.0, 0.12, 0, 0, 0]))
     q = np.radians([[0, 10, 20, 0, 60, 0], [30, -10, 35, 20, 40, 10]])
     load = Payload(5.0, np.array([0.03, 0.0, 0.06]))
@@ -95,7 +125,7 @@ def test_sobol_json_is_the_same_serial_and_on_local_2(cluster: Executor) -> None
                               n_cycles=5, chunk=50, executor=executor)
         return json.dumps(sobol_json(r))
 
-    assert run(None) == run(cluster)
+    assert run(None) == run(cluster) == run(ThreadExecutor(2))
 
 
 def test_local_workers_are_single_threaded_and_warm(cluster: Executor) -> None:

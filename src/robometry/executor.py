@@ -9,6 +9,9 @@ single-stream seeding), or carried in the payload itself (Sobol samples) — so 
 same seed gives the same numbers on the serial backend and on any Dask cluster.
 
 * :class:`SerialExecutor` — the default; runs the chunks in this process, needs no Dask.
+* :class:`ThreadExecutor` — the default when ``ROBOMETRY_THREADS`` asks for more than
+  one thread: the chunks on that many threads of this process (the kernels release
+  the GIL), each chunk's kernels on its own thread.
 * :class:`DaskExecutor` — a ``distributed.Client`` of a running scheduler
   (``dask scheduler``; robometry only takes its address) or of a
   ``distributed.LocalCluster`` of N single-threaded worker processes. At most
@@ -88,6 +91,61 @@ class SerialExecutor(Executor):
 
     def describe(self) -> str:
         return "serial (this process)"
+
+
+class ThreadExecutor(Executor):
+    """Chunks on ``threads`` threads of this process, at most ``2 × threads`` in flight
+    (payloads built lazily, in order, on the calling thread); a chunk's kernels do not
+    split again (:func:`robometry.kinematics._threads.one_thread`)."""
+
+    def __init__(self, threads: int) -> None:
+        self.workers = threads
+
+    def map(self, fn: Callable[[P], R], payloads: Iterable[P], sizes: Sequence[int],
+            progress: Progress | None = None) -> list[R]:
+        from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+
+        from robometry.kinematics._threads import one_thread
+
+        def run(payload: P) -> R:
+            with one_thread():
+                return fn(payload)
+
+        total, done = sum(sizes), 0
+        results: dict[int, R] = {}
+        index_of: dict[Future[R], int] = {}
+        pending = iter(enumerate(payloads))
+        with ThreadPoolExecutor(self.workers, thread_name_prefix="robometry-chunk") as pool:
+            def submit() -> None:
+                item = next(pending, None)
+                if item is not None:
+                    index_of[pool.submit(run, item[1])] = item[0]
+
+            for _ in range(2 * self.workers):
+                submit()
+            while index_of:
+                finished, _ = wait(index_of, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    i = index_of.pop(future)
+                    results[i] = future.result()
+                    done += sizes[i]
+                    if progress is not None:
+                        progress(done, total)
+                    submit()
+        return [results[i] for i in range(len(results))]
+
+    def describe(self) -> str:
+        return f"{self.workers} threads of this process (ROBOMETRY_THREADS)"
+
+
+def default_executor() -> Executor:
+    """The executor of a sweep given none: :class:`ThreadExecutor` on
+    ``ROBOMETRY_THREADS`` threads when that asks for more than one, else
+    :class:`SerialExecutor`."""
+    from robometry.kinematics._threads import thread_count
+
+    threads = thread_count()
+    return ThreadExecutor(threads) if threads > 1 else SerialExecutor()
 
 
 class DaskExecutor(Executor):
@@ -197,13 +255,14 @@ _ADDRESS = re.compile(r"([a-z]+://)?[^\s:/]+(:\d+)?")
 
 
 def open_executor(spec: str | None) -> Executor:
-    """The executor named by a ``--dask`` value: None → serial; ``local:N`` → a
+    """The executor named by a ``--dask`` value: None → :func:`default_executor`
+    (serial, or threads by ``ROBOMETRY_THREADS``); ``local:N`` → a
     LocalCluster of N single-threaded worker processes; otherwise the address of a
     running Dask scheduler (``tcp://host:8786``). Raises :class:`InputError` when Dask
     is not installed or the scheduler cannot be reached within
     :data:`CONNECT_TIMEOUT_S`."""
     if spec is None:
-        return SerialExecutor()
+        return default_executor()
     local = _LOCAL.fullmatch(spec)
     if local is None and (spec.startswith("local") or not _ADDRESS.fullmatch(spec)):
         raise InputError(f"--dask {spec!r}: give local:N (N worker processes on this machine, "

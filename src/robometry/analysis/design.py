@@ -20,7 +20,7 @@ import numpy as np
 
 from robometry.analysis.workspace import WorkspaceMap
 from robometry.errors import InputError
-from robometry.executor import Executor, SerialExecutor, chunk_slices
+from robometry.executor import Executor, chunk_slices, default_executor
 from robometry.kinematics.jacobian import identification_jacobian
 from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray
@@ -182,7 +182,7 @@ def greedy_d_optimal(model: RobotModel, wmap: WorkspaceMap, sigma: dict[str, flo
     cols = [model.parameter_names.index(p) for p in names]
     scale = np.array([sigma[p] for p in names])
     slices = chunk_slices(len(wmap.q), chunk)
-    J = np.concatenate((executor or SerialExecutor()).map(
+    J = np.concatenate((executor or default_executor()).map(
         partial(_position_jacobian, model, cols, scale), (wmap.q[sl] for sl in slices),
         [sl.stop - sl.start for sl in slices]))  # (N, 3, P) [m]
     J /= np.sqrt(np.mean(np.sum(J * J, axis=(1, 2))))  # unit mean size: ridge is relative

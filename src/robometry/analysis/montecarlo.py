@@ -21,7 +21,7 @@ import numpy as np
 
 from robometry.analysis.sensitivity import DEFAULT_THRESHOLD_M, Band
 from robometry.errors import InputError
-from robometry.executor import Executor, Progress, SerialExecutor, chunk_slices
+from robometry.executor import Executor, Progress, chunk_slices, default_executor
 from robometry.iso9283.evaluate import evaluate_pose_arrays
 from robometry.kinematics.fk import fk
 from robometry.robot.model import RobotModel
@@ -132,8 +132,9 @@ def combined_monte_carlo(
     :func:`draw_robots`, and ``loads`` their loads from :func:`draw_loads`, so that
     several plans can be tested on the same robots; otherwise both are drawn here (a
     load per robot only where ``errors.load`` is set).
-    Robots are simulated ``chunk`` at a time on ``executor`` (default: serial), each
-    chunk in one batched kernel call per step. The chunks' per-cycle joint errors are
+    Robots are simulated ``chunk`` at a time on ``executor`` (default:
+    :func:`~robometry.executor.default_executor`), each chunk in one batched kernel
+    call per step. The chunks' per-cycle joint errors are
     drawn here, in chunk order from ``rng``, so any executor gives the same numbers.
     """
     k = len(point_names)
@@ -154,7 +155,7 @@ def combined_monte_carlo(
             yield V[sl], K[sl], eps, None if loads is None else LoadVariants(
                 loads.mass_kg[sl], loads.cg_m[sl])
 
-    parts = (executor or SerialExecutor()).map(
+    parts = (executor or default_executor()).map(
         partial(_mc_chunk, model, q_cmd, T_command, payload, n_cycles), payloads(),
         [sl.stop - sl.start for sl in slices], progress)
     ap = np.concatenate([a for a, _ in parts]) if parts else np.empty((0, k))
@@ -199,7 +200,8 @@ def validate_arc(
 ) -> ArcValidation:
     """Run the ISO test and the arc test on the same ``n_robots`` drawn robots (paper
     Sec. 5.4 used one real robot with a 4.23 kg load and 30 cycles), chunked on
-    ``executor`` (default: serial)."""
+    ``executor`` (default:
+    :func:`~robometry.executor.default_executor`)."""
     robots = draw_robots(model, errors, n_robots, rng)
     loads = draw_loads(errors, payload, n_robots, rng)
     iso = combined_monte_carlo(model, iso_poses, errors, rng, point_names=iso_names,

@@ -39,7 +39,7 @@ import numpy as np
 
 from robometry.analysis.montecarlo import attained_variants
 from robometry.errors import InputError
-from robometry.executor import Executor, Progress, SerialExecutor, chunk_slices
+from robometry.executor import Executor, Progress, chunk_slices, default_executor
 from robometry.iso9283.pose import pose_accuracy_repeatability
 from robometry.plausibility import require_memory
 from robometry.robot.model import RobotModel
@@ -206,7 +206,7 @@ def _run(problem: _Problem, U: FloatArray, chunk: int, executor: Executor | None
          progress: Progress | None) -> FloatArray:
     """Characteristics (rows, 11, k) in SI of every sample row, in row order."""
     slices = chunk_slices(len(U), chunk)
-    parts = (executor or SerialExecutor()).map(
+    parts = (executor or default_executor()).map(
         partial(_evaluate_chunk, problem), (U[sl] for sl in slices),
         [sl.stop - sl.start for sl in slices], progress)
     return np.concatenate(parts)

@@ -21,7 +21,7 @@ from functools import partial
 import numpy as np
 
 from robometry.analysis.sensitivity import PAPER_PARAMETERS, joint_parallel_to_gravity
-from robometry.executor import Executor, Progress, SerialExecutor, chunk_slices
+from robometry.executor import Executor, Progress, chunk_slices, default_executor
 from robometry.kinematics.fk import fk
 from robometry.kinematics.row_variants import variant_positions
 from robometry.robot.model import RobotModel
@@ -86,7 +86,8 @@ def workspace_map(
     chunk: int = 20_000, progress: Progress | None = None, executor: Executor | None = None,
 ) -> WorkspaceMap:
     """Sensitivity maps of AP_P over ``n_configs`` random configurations, ``chunk`` at a
-    time on ``executor`` (default: serial).
+    time on ``executor`` (default:
+    :func:`~robometry.executor.default_executor`).
 
     ``progress(done, total)`` is called after each chunk (the CLI draws a bar).
     """
@@ -107,7 +108,7 @@ def workspace_map(
         assert k_std is not None
         K[row, i] += k_std[i]
     slices = chunk_slices(n_configs, chunk)
-    parts = (executor or SerialExecutor()).map(
+    parts = (executor or default_executor()).map(
         partial(_map_chunk, model, payload, V, kin, K, stiff, len(parameters)),
         (q[sl] for sl in slices), [sl.stop - sl.start for sl in slices], progress)
     positions = np.concatenate([p for p, _ in parts]) if parts else np.empty((0, 3))

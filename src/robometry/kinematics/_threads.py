@@ -5,15 +5,19 @@ slices runs on a small pool of Python threads without any extra compilation. The
 count comes from the ``threads`` option of a call, else from the environment
 variable ``ROBOMETRY_THREADS`` (a positive integer, or ``all`` for every core the
 process may use), else 1: parallel work is opt-in, so concurrent jobs on a shared
-machine do not oversubscribe it. Batches below :data:`MIN_PARALLEL` poses always
+machine do not oversubscribe it. The same count runs the chunks of the chunked sweeps
+on threads (:class:`robometry.executor.ThreadExecutor`), whose kernels then stay on
+their own thread (:func:`one_thread`). Batches below :data:`MIN_PARALLEL` poses always
 run on the calling thread, where starting threads would cost more than it saves.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from itertools import pairwise
 from typing import Any
 
@@ -27,6 +31,7 @@ MIN_PARALLEL = 16384
 """Poses per call below which a kernel runs on one thread."""
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
+_LOCAL = threading.local()  # .single: this thread runs one chunk of a threaded sweep
 
 
 def available_cores() -> int:
@@ -42,6 +47,8 @@ def thread_count(threads: int | None = None) -> int:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise InputError(f"threads must be a positive integer, got {threads!r}")
         return threads
+    if getattr(_LOCAL, "single", False):
+        return 1
     value = os.environ.get(ENV, "").strip()
     if not value:
         return 1
@@ -51,6 +58,19 @@ def thread_count(threads: int | None = None) -> int:
         raise InputError(f"environment variable {ENV}={value!r}: use a positive integer "
                          "(threads for the kinematics kernels) or 'all'")
     return int(value)
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Within it, :func:`thread_count` without an explicit count is 1 on this thread: a
+    chunk of a sweep that already runs on several threads does not split its kernels
+    again (that would only oversubscribe the cores)."""
+    before = getattr(_LOCAL, "single", False)
+    _LOCAL.single = True
+    try:
+        yield
+    finally:
+        _LOCAL.single = before
 
 
 def _pool(t: int) -> ThreadPoolExecutor:

@@ -91,7 +91,8 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
               executor: Executor | None = None) -> StudyResult:
     """Run every step of the study configured by ``cfg``; the chunked sweeps (Monte
     Carlo, maps, design, validation, global sensitivity) run on ``executor`` (default:
-    serial). The Sobol' step runs only when ``global_sensitivity.samples`` > 0."""
+    serial, or threads by ``ROBOMETRY_THREADS``). The Sobol' step runs only when
+    ``global_sensitivity.samples`` > 0."""
     def step(name: str) -> None:
         if progress is not None:
             progress(name)
