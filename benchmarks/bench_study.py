@@ -9,13 +9,14 @@ cache and ``.pyc`` files filled by a first run; target ≤ 3.5 s); then ``robome
 study`` cold, ``NUMBA_CACHE_DIR`` pointing to an empty folder so that every kernel
 compiles (target ≤ 8 s; the ``.pyc`` files stay, as a fresh venv has them from pip).
 ``PYTHONDONTWRITEBYTECODE`` is removed from the runs' environment: an installed
-package reads its ``.pyc``. In process: the default study (ABB IRB 1410, paper data)
-in under 15 s; a 1 000 000-configuration workspace map of all 30 parameters (24
-kinematic + 6 stiffness) in at most 8 s (issue 13) and under 4 GB peak memory (``--configs 0``
-skips it). Each in-process task runs in a fresh subprocess after a warm-up run in it
-(numba compilation excluded), so that the peak resident memory (``ru_maxrss``) is the
-task's own. ``--kernels`` lists each numba kernel a cold default study compiles, with
-its compile time.
+package reads its ``.pyc``. In process: the default study (ABB IRB 1410, paper
+data) in under 15 s; a 1 000 000-configuration workspace map of all 30 parameters
+(24 kinematic + 6 stiffness) in at most 8 s (issue 13) and under 4 GB peak memory, on
+one thread and on every core (``ROBOMETRY_THREADS``; ``--configs 0`` skips both). Each
+in-process task runs in a fresh subprocess after a warm-up run in it (numba
+compilation excluded), so that the peak resident memory (``ru_maxrss``) is the task's
+own. ``--kernels`` lists each numba kernel a cold default study compiles, with its
+compile time.
 
     python benchmarks/bench_study.py [--configs 1000000] [--rounds 5] [--kernels]
 """
@@ -97,10 +98,12 @@ print(json.dumps(recorder.rows))
 """
 
 
-def run_task(task: str, n: int) -> dict[str, float]:
-    """Run one task in a fresh interpreter; its time [s] and peak memory [MB]."""
+def run_task(task: str, n: int, threads: int = 1) -> dict[str, float]:
+    """Run one task in a fresh interpreter with ``ROBOMETRY_THREADS=threads``; its time
+    [s] and peak memory [MB]."""
     proc = subprocess.run([sys.executable, "-c", TASK, task, str(n)], capture_output=True,
-                          text=True, check=True)
+                          text=True, check=True,
+                          env={**os.environ, "ROBOMETRY_THREADS": str(threads)})
     result: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
     return result
 
@@ -200,6 +203,8 @@ def main() -> None:
         kernels = cold_kernels(Path(folder)) if args.kernels else None
     study = run_task("study", 0)
     wmap = run_task("map", args.configs) if args.configs else None
+    cores = len(os.sched_getaffinity(0))
+    wmap_all = run_task("map", args.configs, cores) if args.configs and cores > 1 else None
     load = os.getloadavg()
 
     sh = shells["this"]
@@ -225,7 +230,8 @@ def main() -> None:
         f"{load[2]:.1f} (1/5/15 min) at the end: shared and loaded, times are inflated and "
         "noisy",
         f"- **versions**: Python {platform.python_version()}",
-        "- **threads**: 1 (NUMBA/OMP/OPENBLAS/MKL_NUM_THREADS=1)",
+        "- **threads**: 1 (NUMBA/OMP/OPENBLAS/MKL_NUM_THREADS=1; ROBOMETRY_THREADS=1 except "
+        "where a row says otherwise)",
         f"- **command**: `python benchmarks/bench_study.py --configs {args.configs} "
         f"--rounds {args.rounds}{' --kernels' if args.kernels else ''}"
         f"{f' --baseline {args.baseline}' if args.baseline else ''}` (with the Python "
@@ -254,6 +260,11 @@ def main() -> None:
             f"| workspace map, {args.configs} configurations × 30 parameters | "
             f"{wmap['seconds']:.2f} | — | ≤ 8 | {wmap['peak_mb']:.0f} | < 4096 | "
             f"{'yes' if wmap['seconds'] <= 8 and wmap['peak_mb'] < 4096 else 'NO'} |")
+    if wmap_all is not None:
+        lines.append(
+            f"| same, on {cores} threads (`ROBOMETRY_THREADS={cores}`: chunks on threads) | "
+            f"{wmap_all['seconds']:.2f} | — | ≤ 8 | {wmap_all['peak_mb']:.0f} | < 4096 | "
+            f"{'yes' if wmap_all['seconds'] <= 8 and wmap_all['peak_mb'] < 4096 else 'NO'} |")
     if base is not None:
         lines += ["", f"Before and after, interleaved in the same rounds (baseline: "
                   f"`{args.baseline}`, its src first on PYTHONPATH, same environment; its "
