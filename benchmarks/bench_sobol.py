@@ -8,8 +8,10 @@ chunk size. The fleet case (item 5): 36 inputs at N = 2^14, on 1 and 2 local wor
 whole with ``--fleet-fraction 1`` (the default), else on a stated fraction of its robots
 and extrapolated.
 
-Single-threaded numerics everywhere (workers too). The serial and ``local:2`` runs are
-interleaved at the same N, each ``local:2`` JSON is checked identical to the serial one,
+Single-threaded numerics everywhere (workers too). The serial, ``local:2`` and
+2-thread (:class:`~robometry.executor.ThreadExecutor`, what ``ROBOMETRY_THREADS=2``
+selects) runs are interleaved at the same N, each JSON is checked identical to the
+serial one,
 and every run's stages are timed: the evaluation (from the progress calls) and the
 serial rest (sampling, the structural-zero test, the estimators at N/4, N/2, N with
 their bootstrap), which bounds the 2-worker time from below (Amdahl). The CPU time of
@@ -50,7 +52,7 @@ from robometry.analysis.sobol import (  # noqa: E402
     sobol_json,
     sobol_sensitivity,
 )
-from robometry.executor import Executor, open_executor  # noqa: E402
+from robometry.executor import Executor, ThreadExecutor, open_executor  # noqa: E402
 from robometry.files import atomic_write_text  # noqa: E402
 from robometry.simulation.errors import TrackerNoise  # noqa: E402
 from robometry.study.pipeline import paper_config  # noqa: E402
@@ -150,12 +152,14 @@ def main() -> None:
     startup = time.perf_counter() - t0
     serial: list[Run] = []
     dask: list[Run] = []
+    threads: list[Run] = []
     identical = True
     with executor:
         for _ in range(args.rounds):
             serial.append(_sobol(setup, args.samples, None))
             dask.append(_sobol(setup, args.samples, executor))
-            identical &= serial[-1].json == dask[-1].json
+            threads.append(_sobol(setup, args.samples, ThreadExecutor(2)))
+            identical &= serial[-1].json == dask[-1].json == threads[-1].json
         fleet: list[str] = []
         n_fleet = args.fleet_samples
         tracker = TrackerNoise()
@@ -172,6 +176,7 @@ def main() -> None:
     D = len(json.loads(serial[0].json)["inputs"])
     evals = args.samples * (D + 2)
     ratio = [s.total_s / d.total_s for s, d in zip(serial, dask, strict=True)]
+    ratio_t = [s.total_s / t.total_s for s, t in zip(serial, threads, strict=True)]
     best = min(serial, key=lambda r: r.total_s)
     amdahl = best.rest_s + best.evaluation_s / 2
     fleet_robots = n_fleet * (D + 1 + 2)
@@ -205,6 +210,11 @@ def main() -> None:
         f"| ratio serial / `local:2` (per round) | {min(ratio):.2f} | "
         f"{statistics.median(ratio):.2f} | ≥ 1.6 on 2 free cores | "
         f"{'yes' if min(ratio) >= 1.6 else 'no'}{', ' + state} |",
+        f"| same on 2 threads of one process (`ROBOMETRY_THREADS=2`, no Dask) | "
+        f"{min(r.total_s for r in threads):.1f} | "
+        f"{statistics.median(r.total_s for r in threads):.1f} | | |",
+        f"| ratio serial / 2 threads (per round) | {min(ratio_t):.2f} | "
+        f"{statistics.median(ratio_t):.2f} | | |",
         "",
         f"Stages of the fastest serial run: evaluation {best.evaluation_s:.1f} s, the rest "
         f"(sampling, structural zeros, estimators with bootstrap at N/4, N/2, N) "
@@ -212,7 +222,8 @@ def main() -> None:
         f"(ratio {best.total_s / amdahl:.2f}). `local:2` runs, rest (driver) / evaluation: "
         + ", ".join(f"{r.rest_s:.1f} / {r.evaluation_s:.1f} s" for r in dask)
         + f". LocalCluster start with the workers' warm-up {startup:.1f} s (not in the "
-        f"times). JSON of every `local:2` run identical to the serial one: **{identical}**.",
+        f"times). JSON of every `local:2` and 2-thread run identical to the serial one: "
+        f"**{identical}**.",
         "",
         f"Fleet case, 36 inputs (the {D} above + tracker noise) at N = {n_fleet}: "
         f"{fleet_robots} robots × 5 points × 30 cycles (Saltelli without second order: "
