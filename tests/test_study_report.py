@@ -397,3 +397,15 @@ def test_robots_without_paper_data_get_simulated_error_inputs() -> None:
     assert setup.errors.kinematic and all(v > 0 for v in setup.errors.kinematic.values())
     assert "SIMULATED" in setup.errors.sources["kinematic"]
     assert paper_config("kuka-kr240").errors.stiffness == "paper"  # 10 % (paper Sec. 5.2)
+
+
+def test_report_figures_stay_out_of_pyplot() -> None:
+    # drawn on their own Agg canvas: a long-running caller collects no open pyplot figures
+    import matplotlib.pyplot as plt
+
+    from robometry.report import figures
+
+    before = plt.get_fignums()
+    fig = figures.ecdf_figure({"P1": np.arange(5.0)}, "x", "t")
+    assert figures.figure_png_base64(fig).startswith("iVBOR")  # a PNG
+    assert plt.get_fignums() == before

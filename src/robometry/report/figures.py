@@ -1,4 +1,9 @@
-"""Static figures (matplotlib, Agg backend), written atomically as PNG."""
+"""Static figures (matplotlib, Agg backend), written atomically as PNG.
+
+The figures are plain :class:`~matplotlib.figure.Figure` objects drawn by the Agg
+canvas, outside pyplot: nothing registers with pyplot's figure manager, and pyplot is
+not imported for them. Importing this module still selects the Agg backend for the
+callers that draw with pyplot themselves (``calibrate --figure``)."""
 
 from __future__ import annotations
 
@@ -9,8 +14,9 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
@@ -32,8 +38,18 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
             fig.savefig(tmp, format=target.suffix.lstrip(".") or "png", dpi=dpi,
                         bbox_inches="tight")
     finally:
-        plt.close(fig)
+        if fig.canvas.manager is not None:  # a pyplot figure: pyplot lets it go
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
     return target
+
+
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """An empty figure of ``figsize`` [in] on its own Agg canvas (not pyplot's)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _solid_dot(area_pt2: float) -> float:
@@ -56,7 +72,7 @@ def plan_figure(model: RobotModel, plan: TestPlan, cube: Cube | None = None,
     rng = np.random.default_rng(seed)
     q = rng.uniform(model.q_min, model.q_max, (n_cloud, model.n_joints))
     cloud = model.fk(q)[:, :3, 3] / MM
-    fig = plt.figure(figsize=(9, 5.6))
+    fig = new_figure((9, 5.6))
     ax: Any = fig.add_axes((0.0, 0.0, 0.7, 0.94), projection="3d")  # mplot3d: untyped
     # dots without outline (the size of outlined s=2 dots) and without depth shading:
     # half the drawing, and the faint cloud stays visible behind the points
@@ -110,7 +126,6 @@ def figure_png_base64(fig: Figure, dpi: int = 100) -> str:
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
@@ -121,7 +136,7 @@ def sensitivity_heatmap(values_mm: np.ndarray, points: tuple[str, ...],
     blank with "/", parameters ``not_evaluated`` grey with "n/e" (three states, key
     below the map)."""
     w, h = min(2.5 + 0.42 * len(parameters), 16), 2.3 + 0.42 * len(points)
-    fig = plt.figure(figsize=(w, h))
+    fig = new_figure((w, h))
     # fixed layout, in inches: tick labels left, names and key below, colour bar right
     ax = fig.add_axes((0.6 / w, 1.35 / h, 1 - 1.6 / w, 1 - 1.75 / h))
     cax = fig.add_axes((1 - 0.85 / w, 1.35 / h, 0.15 / w, 1 - 1.75 / h))
@@ -129,17 +144,22 @@ def sensitivity_heatmap(values_mm: np.ndarray, points: tuple[str, ...],
     im = ax.imshow(masked, cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(parameters)), parameters, rotation=90, fontsize=8)
     ax.set_yticks(range(len(points)), points, fontsize=9)
+    grey: list[Rectangle] = []
+    below: list[Rectangle] = []
     for i in range(len(points)):
         for j, p in enumerate(parameters):
             v = values_mm[i, j]
             if p in not_evaluated:
-                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, color="#d5d9de", lw=0))
+                grey.append(Rectangle((j - 0.5, i - 0.5), 1, 1))
                 ax.text(j, i, "n/e", ha="center", va="center", fontsize=6, color="#4a5663")
             elif not np.isfinite(v):
                 ax.text(j, i, "/", ha="center", va="center", fontsize=8, color="#98a2ad")
             elif v < threshold_mm:
-                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="///",
-                                       edgecolor="white", lw=0))
+                below.append(Rectangle((j - 0.5, i - 0.5), 1, 1))
+    # one artist per kind of cell, not one per cell (the cells lie within the image)
+    ax.add_collection(PatchCollection(grey, facecolor="#d5d9de", linewidth=0), autolim=False)
+    ax.add_collection(PatchCollection(below, facecolor="none", edgecolor="white", hatch="///",
+                                      linewidth=0), autolim=False)
     fig.colorbar(im, cax=cax, label="mm")
     ax.set_title(title, fontsize=10)
     key = [Patch(facecolor="tab:olive", hatch="///", edgecolor="white",
@@ -169,7 +189,7 @@ def ecdf_figure(samples: dict[str, np.ndarray], xlabel: str, title: str) -> Figu
 
 def _with_key_right() -> tuple[Figure, Any]:
     """An 8 × 3.6 in figure, fixed layout, the right fifth kept for the key."""
-    fig = plt.figure(figsize=(8, 3.6))
+    fig = new_figure((8, 3.6))
     return fig, fig.add_axes((0.08, 0.15, 0.7, 0.75))
 
 
@@ -195,7 +215,7 @@ def workspace_maps_figure(positions_m: np.ndarray, values_mm: dict[str, np.ndarr
     names = list(values_mm)
     cols = 2
     rows = (len(names) + 1) // 2
-    fig = plt.figure(figsize=(11, 4.0 * rows))
+    fig = new_figure((11, 4.0 * rows))
     fig.subplots_adjust(left=0.0, right=0.95, bottom=0.02, top=0.95, wspace=0.15, hspace=0.12)
     p = positions_m / MM
     for k, name in enumerate(names):
@@ -222,7 +242,7 @@ def sobol_heatmap(ST: np.ndarray, S1: np.ndarray, structural: np.ndarray,
     cols = C * k
     cell = min(0.2, 14.0 / cols)
     w, h = 1.5 + cell * cols + 1.0, 2.2 + 0.18 * D
-    fig = plt.figure(figsize=(w, h))
+    fig = new_figure((w, h))
     ax = fig.add_axes((1.3 / w, 1.3 / h, cell * cols / w, 0.18 * D / h))
     cax = fig.add_axes((1 - 0.8 / w, 1.3 / h, 0.12 / w, 0.18 * D / h))
     grid = ST.transpose(2, 0, 1).reshape(D, cols)  # (D, C k): columns by characteristic
@@ -254,7 +274,7 @@ def sobol_heatmap(ST: np.ndarray, S1: np.ndarray, structural: np.ndarray,
                linewidths=0.3)
     fig.colorbar(im, cax=cax, label="ST (total index)")
     fig.suptitle(title, fontsize=10, y=1 - 0.12 / h, va="top")
-    key = [*(plt.scatter([], [], s=area * v, color="white", edgecolors="k", linewidths=0.3,
+    key = [*(ax.scatter([], [], s=area * v, color="white", edgecolors="k", linewidths=0.3,
                          label=f"S1 = {v:g}") for v in (0.25, 0.5, 1.0)),
            Patch(facecolor="white", edgecolor="#98a2ad",
                  label="/ structural zero (the output does not depend on the input)"),
