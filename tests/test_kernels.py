@@ -123,6 +123,17 @@ def test_identification_kernel_matches_numpy_reference(robot: RobotModel, conver
                                atol=1e-12)
 
 
+ID_SIZES = (_kernels.ID_BLOCK - 1, _kernels.ID_BLOCK + 1, 2 * _kernels.ID_BLOCK + 3)
+
+
+@pytest.mark.parametrize("n", ID_SIZES)
+def test_identification_kernel_across_blocks(robot: RobotModel, n: int) -> None:
+    model = _model(robot)
+    q = random_q(model, n, seed=n)
+    np.testing.assert_allclose(identification_jacobian(model, q),
+                               reference_identification_jacobian(model, q), rtol=0, atol=1e-12)
+
+
 def test_identification_kernel_with_prismatic_joints() -> None:
     from test_prismatic import MODELS
 
