@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import cache
 from typing import Literal, Self
 
 import numpy as np
@@ -57,9 +58,11 @@ FRAME_PARAMETERS = ("x", "y", "z", "rx", "ry", "rz")
 ANGULAR_PARAMETERS = frozenset({"theta", "alpha", "beta", "rx", "ry", "rz"})
 
 
+@cache
 def kinematic_parameter_names(n_joints: int) -> tuple[str, ...]:
     """Names of the kinematic parameter vector: theta1, d1, a1, alpha1, beta1, …, base.x …
-    base.rz, tool.x … tool.rz (DESIGN.md naming)."""
+    base.rz, tool.x … tool.rz (DESIGN.md naming); built once per joint count (per-pose
+    callers ask for them on every call)."""
     names = [f"{p}{i}" for i in range(1, n_joints + 1) for p in JOINT_PARAMETERS]
     names += [f"base.{p}" for p in FRAME_PARAMETERS]
     names += [f"tool.{p}" for p in FRAME_PARAMETERS]
