@@ -7,7 +7,9 @@ From the shell (issue 13), each a fresh process of the installed console script
 (what the study command imports, for the record) and ``robometry study`` warm (numba
 cache and ``.pyc`` files filled by a first run; target ≤ 3.5 s); then ``robometry
 study`` cold, ``NUMBA_CACHE_DIR`` pointing to an empty folder so that every kernel
-compiles (target ≤ 8 s; the ``.pyc`` files stay, as a fresh venv has them from pip).
+compiles (target ≤ 8 s; the ``.pyc`` files stay, as a fresh venv has them from pip;
+the command compiles half of the kernels in a child process, see
+``robometry.study.compile_ahead``, whose time counts as it ends before the study).
 ``PYTHONDONTWRITEBYTECODE`` is removed from the runs' environment: an installed
 package reads its ``.pyc``. In process: the default study (ABB IRB 1410, paper
 data) in under 15 s; a 1 000 000-configuration workspace map of all 30 parameters
@@ -16,7 +18,7 @@ one thread and on every core (``ROBOMETRY_THREADS``; ``--configs 0`` skips both)
 in-process task runs in a fresh subprocess after a warm-up run in it (numba
 compilation excluded), so that the peak resident memory (``ru_maxrss``) is the task's
 own. ``--kernels`` lists each numba kernel a cold default study compiles, with its
-compile time.
+compile time, all in one process (``run_study`` without the command's child).
 
     python benchmarks/bench_study.py [--configs 1000000] [--rounds 5] [--kernels]
 """
@@ -78,16 +80,21 @@ import json, sys, tempfile, time
 from numba.core import event
 
 class Recorder(event.Listener):
-    # one row per compilation: kernel, argument types, seconds (a kernel compiled
-    # inside another's compilation counts in both)
+    # one row per compilation: kernel, argument types, wall seconds (a kernel compiled
+    # inside another's compilation counts in both), CPU seconds of its own (without
+    # the kernels compiled inside it: the column sums to the whole compilation)
     def __init__(self):
-        self.start, self.rows = {}, []
+        self.stack, self.rows = [], []
     def on_start(self, ev):
-        self.start[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
+        self.stack.append([time.perf_counter(), time.process_time(), 0.0])
     def on_end(self, ev):
         f, args = ev.data["dispatcher"].py_func, str(ev.data["args"])
-        t0 = self.start.pop((id(ev.data["dispatcher"]), args))
-        self.rows.append([f"{f.__module__}.{f.__qualname__}", args, time.perf_counter() - t0])
+        t0, c0, inner = self.stack.pop()
+        cpu = time.process_time() - c0
+        if self.stack:
+            self.stack[-1][2] += cpu
+        self.rows.append([f"{f.__module__}.{f.__qualname__}", args,
+                          time.perf_counter() - t0, cpu - inner])
 
 recorder = Recorder()
 event.register("numba:compile", recorder)
@@ -176,14 +183,16 @@ def shell_timings(rounds: int, tmp: Path, baseline: Path | None
     return out
 
 
-def cold_kernels(tmp: Path) -> list[tuple[str, str, float]]:
-    """Each kernel a cold default study compiles (empty numba cache), slowest first."""
+def cold_kernels(tmp: Path) -> list[tuple[str, str, float, float]]:
+    """Each kernel a cold default study compiles (empty numba cache), in one process:
+    (kernel, argument types, wall seconds with the kernels compiled inside it, CPU
+    seconds of its own), most CPU first."""
     env = shell_env(NUMBA_CACHE_DIR=str(tmp / "kernels-numba-cache"))
     proc = subprocess.run([sys.executable, "-c", KERNELS], capture_output=True, text=True,
                           check=True, env=env)
-    rows = [(str(a), str(b), float(c)) for a, b, c in
+    rows = [(str(a), str(b), float(c), float(d)) for a, b, c, d in
             json.loads(proc.stdout.strip().splitlines()[-1])]
-    return sorted(rows, key=lambda r: -r[2])
+    return sorted(rows, key=lambda r: -r[3])
 
 
 def main() -> None:
@@ -273,11 +282,13 @@ def main() -> None:
                   "speed-up (medians) |", "|---|---|---|---|---|---|",
                   *(compared(r) for r in sh)]
     if kernels is not None:
-        lines += ["", "Kernels a cold default study compiles (one row per compilation, "
-                  f"slowest first; {len(kernels)} in all, {sum(k[2] for k in kernels):.1f} s "
-                  "summed, a kernel compiled inside another's compilation counting in both):",
-                  "", "| kernel | argument types | compile [s] |", "|---|---|---|",
-                  *(f"| `{k}` | `{a[:80]}` | {t:.2f} |" for k, a, t in kernels)]
+        lines += ["", "Kernels a cold default study compiles, all in one process (`run_study`; "
+                  "one row per compilation, most CPU first; "
+                  f"{len(kernels)} in all, {sum(k[3] for k in kernels):.1f} CPU-s of "
+                  "compilation; wall: with the kernels compiled inside it):",
+                  "", "| kernel | argument types | wall [s] | CPU, own [s] |",
+                  "|---|---|---|---|",
+                  *(f"| `{k}` | `{a[:80]}` | {t:.2f} | {c:.2f} |" for k, a, t, c in kernels)]
     text = "\n".join(lines) + "\n"
     print(text)
     # the file's later sections (other benchmarks' notes) stay as they are

@@ -45,6 +45,7 @@ def register(app: typer.Typer) -> None:
         from robometry.executor import open_executor
         from robometry.files import check_outputs
         from robometry.report.html import REPORT_KIND, write_report
+        from robometry.study.compile_ahead import compile_ahead
         from robometry.study.config import load_config
         from robometry.study.pipeline import STEPS, paper_config, run_study
 
@@ -66,6 +67,8 @@ def register(app: typer.Typer) -> None:
             if sobol_samples is not None:
                 cfg = cfg.model_copy(update={"global_sensitivity": sobol_config(sobol_samples)})
             start = time.perf_counter()
+            with console.status("loading the kernels (a first run compiles them)…"):
+                compile_ahead(str(cfg.robot))
             with console.status("starting the executor…"):
                 executor = open_executor(dask)  # first: an unreachable scheduler fails fast
             with executor, Progress(TextColumn("[bold]{task.description}"), BarColumn(),
