@@ -11,10 +11,11 @@ exactly the signature the study's own calls give it.
 Nothing runs in a child unless some kernel is missing from the cache: a warm run only
 loads this process's kernels a little earlier than the study would. The child is only
 a help: where it cannot start, fails or is killed, this process compiles its group as
-a run without it would (numba writes each cache entry whole, so a half-written one is
-never read). Numba decides where the cache lies (``NUMBA_CACHE_DIR``, else beside the
-sources, else the user's cache folder) and the child, with this process's environment,
-uses the same place.
+a run without it would (numba writes each cache file under a temporary name and renames
+it, so a half-written one is never read; the child is killed if the command stops).
+Numba decides where the cache lies (``NUMBA_CACHE_DIR``, else beside the sources, else
+the user's cache folder) and the child, with this process's environment, uses the same
+place.
 """
 
 from __future__ import annotations
@@ -42,9 +43,10 @@ CHILD_TIMEOUT_S = 600.0
 
 def _calls(steps: Iterable[Callable[[], object]]) -> None:
     """Each step in turn; one that does not apply to the robot (say, gravity without
-    link masses) raises a RobometryError and is skipped: the study will not call it."""
+    link masses) raises and is skipped. Only compilation is at stake here, no result:
+    whatever a step meets, the study meets again and reports in its own words."""
     for step in steps:
-        with contextlib.suppress(RobometryError):
+        with contextlib.suppress(Exception):
             step()
 
 
@@ -125,11 +127,14 @@ def compile_ahead(robot: str) -> bool:
     cold = not all(_cached(d) for d in kernels)
     # a cache the child cannot write would only make it compile for nothing
     child = _start_child(robot) if cold and all(_writable(d) for d in kernels) else None
-    _here(model)
-    if child is not None:
-        try:
+    try:
+        _here(model)
+        if child is not None:
             child.wait(timeout=CHILD_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
+    except subprocess.TimeoutExpired:
+        pass
+    finally:  # also on an interrupt: no child outlives the command
+        if child is not None and child.poll() is None:
             child.kill()
             child.wait()
     _child_group(model)  # loads what the child wrote; compiles what it did not
