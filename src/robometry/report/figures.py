@@ -8,6 +8,7 @@ callers that draw with pyplot themselves (``calibrate --figure``)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +35,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
     """Save ``fig`` as PNG (or the format of the suffix) atomically; returns the path."""
     target = Path(path)
     try:
-        with atomic_output(target, "figure") as tmp:
+        with atomic_output(target, "figure") as tmp, _drawing():
             fig.savefig(tmp, format=target.suffix.lstrip(".") or "png", dpi=dpi,
                         bbox_inches="tight")
     finally:
@@ -43,6 +44,12 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 130) -> Path:
 
             plt.close(fig)
     return target
+
+
+def _drawing() -> AbstractContextManager[None]:
+    """The settings figures are drawn with: text unhinted (FreeType's hinting of every
+    glyph took a sixth of the report's drawing time; at 100–130 dpi it reads the same)."""
+    return matplotlib.rc_context({"text.hinting": "none"})
 
 
 def new_figure(figsize: tuple[float, float]) -> Figure:
@@ -125,7 +132,8 @@ def figure_png_base64(fig: Figure, dpi: int = 100) -> str:
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    with _drawing():
+        fig.savefig(buf, format="png", dpi=dpi)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
