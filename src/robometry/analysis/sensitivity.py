@@ -95,7 +95,8 @@ class SensitivityResult:
 
 def _accuracy(positions: FloatArray, angles: FloatArray, T_command: FloatArray
               ) -> tuple[FloatArray, FloatArray]:
-    """AP_P (...) [m] and |AP_a|, |AP_b|, |AP_c| (..., 3) [rad] by the ISO evaluator."""
+    """AP_P (..., k) [m] and |AP_a|, |AP_b|, |AP_c| (..., k, 3) [rad] by the ISO evaluator,
+    of attained positions and angles (..., k, cycles, 3) at the k command poses."""
     cmd_abc = abc_from_rot(T_command[:, :3, :3])
     batch = evaluate_pose_arrays(positions, T_command[:, :3, 3], angles, cmd_abc)
     acc = batch.accuracy
@@ -150,15 +151,17 @@ def sensitivity(
     # --- kinematic accuracy: perturbation and first order --------------------------
     pos_acc = np.full((k, P), np.nan)
     ori_acc = np.full((k, P, 3), np.nan)
-    for j, (name, s) in enumerate(zip(parameters, sigma, strict=True)):
-        if not np.isfinite(s):
-            continue
+    q_acc = np.broadcast_to(q_cmd[:, None, :], (k, acc_cycles, model.n_joints))
+    given = [j for j in range(P) if np.isfinite(sigma[j])]
+    attained = []
+    for j in given:
         v = v0.copy()
-        v[names.index(name)] += s
+        v[names.index(parameters[j])] += sigma[j]
         robot = VirtualRobot(model, model.with_kinematic_vector(v), payload)
-        T = robot.attained_poses(np.broadcast_to(q_cmd[:, None, :],
-                                                 (k, acc_cycles, model.n_joints)))
-        pos_acc[:, j], ori_acc[:, j] = _accuracy(*_measured(T, tracker, rng), T_command)
+        attained.append(robot.attained_poses(q_acc))
+    if given:  # one evaluation of every error's test (J, k, cycles, 4, 4)
+        ap, abc = _accuracy(*_measured(np.stack(attained), tracker, rng), T_command)
+        pos_acc[:, given], ori_acc[:, given] = ap.T, abc.transpose(1, 0, 2)
     J = identification_jacobian(model, q_ref)  # (k, 6, all)
     cols = [names.index(p) for p in parameters]
     d = J[:, :, cols] * np.where(np.isfinite(sigma), sigma, np.nan)  # (k, 6, P)
@@ -211,14 +214,16 @@ def sensitivity(
             tuple(f"k{i + 1}" for i in range(n) if parallel[i])
         known = np.isfinite(k_std) & np.isfinite(model.stiffness)
         missing += [f"k{i + 1}" for i in range(n) if not known[i]]
-        for i in range(n):
-            if parallel[i] or not known[i]:
-                continue
+        joints = [i for i in range(n) if not parallel[i] and known[i]]
+        attained = []
+        for i in joints:
             stiffness = model.stiffness.copy()
             stiffness[i] += k_std[i]
             robot = VirtualRobot(model, model.with_stiffness(stiffness), payload)
-            T = robot.attained_poses(np.broadcast_to(q_cmd[:, None, :], (k, acc_cycles, n)))
-            st_pos[:, i], st_ori[:, i] = _accuracy(*_measured(T, tracker, rng), T_command)
+            attained.append(robot.attained_poses(q_acc))
+        if joints:
+            ap, abc = _accuracy(*_measured(np.stack(attained), tracker, rng), T_command)
+            st_pos[:, joints], st_ori[:, joints] = ap.T, abc.transpose(1, 0, 2)
 
     return SensitivityResult(
         points=point_names, parameters=parameters,
