@@ -148,6 +148,11 @@ def default_executor() -> Executor:
     return ThreadExecutor(threads) if threads > 1 else SerialExecutor()
 
 
+def _call(fn: Callable[[P], R], payload: P) -> R:
+    """``fn(payload)`` on a Dask worker (``fn`` arrives there once, scattered)."""
+    return fn(payload)
+
+
 class DaskExecutor(Executor):
     """Chunks as futures of a ``distributed.Client``; progress follows the futures."""
 
@@ -166,28 +171,34 @@ class DaskExecutor(Executor):
         index_of: dict[str, int] = {}
         pending = iter(enumerate(payloads))
         window = as_completed()
+        # the function (with what it carries: the model, the plan) goes to every worker
+        # once, not with each chunk: a worker unpickles it once and keeps its caches
+        shared = self.client.scatter(fn, broadcast=True, hash=False)
 
         def submit() -> bool:
             item = next(pending, None)
             if item is None:
                 return False
             i, payload = item
-            future = self.client.submit(fn, payload, pure=False)
+            future = self.client.submit(_call, shared, payload, pure=False)
             index_of[future.key] = i
             window.add(future)
             return True
 
-        for _ in range(2 * self.workers):
-            if not submit():
-                break
-        for future in window:
-            i = index_of.pop(future.key)
-            results[i] = future.result()
-            future.release()
-            done += sizes[i]
-            if progress is not None:
-                progress(done, total)
-            submit()
+        try:
+            for _ in range(2 * self.workers):
+                if not submit():
+                    break
+            for future in window:
+                i = index_of.pop(future.key)
+                results[i] = future.result()
+                future.release()
+                done += sizes[i]
+                if progress is not None:
+                    progress(done, total)
+                submit()
+        finally:
+            shared.release()
         return [results[i] for i in range(len(results))]
 
     def close(self) -> None:
