@@ -35,7 +35,6 @@ import argparse  # noqa: E402
 import datetime as dt  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
@@ -50,6 +49,7 @@ from robometry.kinematics._threads import available_cores  # noqa: E402
 from robometry.kinematics.ik import ik, ik_all  # noqa: E402
 from robometry.robot import RobotModel  # noqa: E402
 from robometry.spatial import rotvec_from_rot  # noqa: E402
+from timing import interleaved  # noqa: E402
 
 # paper, Table 3: standard deviations of the identified ABB IRB 1410 parameters
 STD = {"theta": np.array([5.41e-2, 1.84e-1, 2.17e-1, 5.11e-1, 1.12, 1.10]) * 1e-3,
@@ -75,19 +75,6 @@ def residual(model: RobotModel, q: np.ndarray, T: np.ndarray) -> tuple[float, fl
     er = np.linalg.norm(rotvec_from_rot(Tq[..., :3, :3] @ np.swapaxes(T[..., :3, :3], -1, -2)),
                         axis=-1)
     return float(np.nanmax(ep)), float(np.nanmax(er))
-
-
-def interleaved(routes: dict[str, Callable[[], Any]], rounds: int) -> dict[str, list[float]]:
-    """Seconds per call of every route, one call of each per round (after a warm-up)."""
-    for fn in routes.values():
-        fn()
-    times: dict[str, list[float]] = {k: [] for k in routes}
-    for _ in range(rounds):
-        for name, fn in routes.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-    return times
 
 
 def rtb_loop(ets: Any, method: str, T: np.ndarray, q0: np.ndarray | None) -> np.ndarray:

@@ -41,6 +41,7 @@ import robometry  # noqa: E402
 from robometry.kinematics import _kernels, identification_jacobian  # noqa: E402
 from robometry.kinematics import jacobian as new_jacobian  # noqa: E402
 from robometry.kinematics.fk import as_joint_batch, kernel_chain  # noqa: E402
+from timing import interleaved  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = 20260101
@@ -62,19 +63,6 @@ def load_old(rev: str, folder: Path) -> tuple[ModuleType, ModuleType]:
     return mods[0], mods[1]
 
 
-def interleaved(routes: dict[str, Callable[[], Any]], rounds: int) -> dict[str, list[float]]:
-    """CPU seconds of the calling thread for each route in each round (routes in turn)."""
-    for fn in routes.values():
-        fn()
-    times: dict[str, list[float]] = {k: [] for k in routes}
-    for _ in range(rounds):
-        for key, fn in routes.items():
-            t0 = time.thread_time()
-            fn()
-            times[key].append(time.thread_time() - t0)
-    return times
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the A/B and print its table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -84,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="poses, identification Jacobian")
     parser.add_argument("--rounds", type=int, default=9)
     args = parser.parse_args(argv)
+    if args.n_id < 1000 or args.n < args.n_id:
+        parser.error("--n-id must be at least 1000 (the in-cache route uses 1000 poses) and "
+                     "at most --n")
     with tempfile.TemporaryDirectory() as tmp:
         old_k, old_j = load_old(args.old, Path(tmp))
         print(f"old = {args.old}, load average {os.getloadavg()[0]:.1f} on "
@@ -135,7 +126,7 @@ def run_robot(name: str, old_k: ModuleType, old_j: ModuleType, args: argparse.Na
         "identification, one pose per call, new": (
             lambda: [identification_jacobian(model, Q[k]) for k in range(calls)], calls),
     }
-    times = interleaved({k: fn for k, (fn, _) in routes.items()}, args.rounds)
+    times = interleaved({k: fn for k, (fn, _) in routes.items()}, args.rounds, time.thread_time)
     print(f"\n== {name}: geometric N = {args.n}, identification N = {args.n_id}, "
           f"{args.rounds} rounds ==")
     for key, (_, count) in routes.items():

@@ -66,6 +66,7 @@ with warnings.catch_warnings():
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_crosscheck import pin_robot  # noqa: E402  (the pinocchio chain the tests check)
+from timing import interleaved  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
@@ -187,20 +188,6 @@ def _fill(out):  # type: ignore[no-untyped-def]
     flat = out.reshape(-1)
     for k in range(flat.shape[0]):
         flat[k] = 1.0
-
-
-def interleaved(routes: dict[str, Callable[[], Any]], rounds: int) -> dict[str, list[float]]:
-    """Seconds of each route in each of ``rounds`` rounds; in every round the routes run
-    once each, in turn (after one warm-up call each), so load changes hit all alike."""
-    for fn in routes.values():
-        fn()
-    times: dict[str, list[float]] = {k: [] for k in routes}
-    for _ in range(rounds):
-        for key, fn in routes.items():
-            t0 = time.perf_counter()
-            fn()
-            times[key].append(time.perf_counter() - t0)
-    return times
 
 
 def pose_residual(T: np.ndarray, ref: np.ndarray) -> float:

@@ -1,9 +1,11 @@
-"""The timer every benchmark uses: the best of repeated calls after a warm-up."""
+"""The timers the benchmarks use: the best of repeated calls after a warm-up, and routes
+interleaved round by round."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 
 def best_of(fn: Callable[[], object], repeats: int) -> float:
@@ -16,3 +18,19 @@ def best_of(fn: Callable[[], object], repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def interleaved(routes: dict[str, Callable[[], Any]], rounds: int,
+                clock: Callable[[], float] = time.perf_counter) -> dict[str, list[float]]:
+    """Seconds (by ``clock``: wall time, or ``time.thread_time`` for the calling thread's
+    CPU) of each route in each of ``rounds`` rounds; in every round the routes run once
+    each, in turn (after one warm-up call each), so load changes hit all alike."""
+    for fn in routes.values():
+        fn()
+    times: dict[str, list[float]] = {k: [] for k in routes}
+    for _ in range(rounds):
+        for key, fn in routes.items():
+            t0 = clock()
+            fn()
+            times[key].append(clock() - t0)
+    return times
