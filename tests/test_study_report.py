@@ -320,16 +320,22 @@ def _render(page: Path, tmp: Path, bring: str = "scroll"
     probe.write_text(page.read_text(encoding="utf-8").replace(
         "</body>", CHECK.replace("BRING", json.dumps(bring))), encoding="utf-8")
     try:
-        dom = subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp}",
-                              "--window-size=1400,1000", "--enable-logging=stderr", "--v=0",
-                              "--dump-dom", probe.resolve().as_uri()],
-                             capture_output=True, text=True, timeout=240, check=True)
+        # Virtual time runs on while plotly.min.js compiles off the main thread, so on a
+        # busy machine the budget can end before the map is drawn and the check runs:
+        # then Chromium runs once more (fresh profile); the check must run in one of two.
+        for attempt in range(2):
+            dom = subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp / str(attempt)}",
+                                  "--window-size=1400,1000", "--enable-logging=stderr",
+                                  "--v=0", "--dump-dom", probe.resolve().as_uri()],
+                                 capture_output=True, text=True, timeout=240, check=True)
+            found = re.search(r'<pre id="robometry-check">(.*?)</pre>', dom.stdout, re.S)
+            if found:
+                break
     finally:
         probe.unlink()
     console = [line for line in dom.stderr.splitlines() if ":CONSOLE" in line]
     errors = [line for line in console if re.search(r"Uncaught|Error|Failed to load", line)]
-    found = re.search(r'<pre id="robometry-check">(.*?)</pre>', dom.stdout, re.S)
-    assert found, "the page's check did not run"
+    assert found, f"the page's check did not run (twice); console errors: {errors}"
     import html
 
     return json.loads(html.unescape(found.group(1))), errors
