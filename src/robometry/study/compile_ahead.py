@@ -130,9 +130,8 @@ def compile_ahead(robot: str) -> bool:
     try:
         _here(model)
         if child is not None:
-            child.wait(timeout=CHILD_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        pass
+            with contextlib.suppress(subprocess.TimeoutExpired):  # then killed below
+                child.wait(timeout=CHILD_TIMEOUT_S)
     finally:  # also on an interrupt: no child outlives the command
         if child is not None and child.poll() is None:
             child.kill()
