@@ -43,6 +43,7 @@ def test_fk_keeps_any_leading_shape(robot: RobotModel) -> None:
     assert robot.fk(q.reshape(3, 4, 6)).shape == (3, 4, 4, 4)
     np.testing.assert_array_equal(robot.fk(q.reshape(3, 4, 6)).reshape(12, 4, 4), T)
     np.testing.assert_array_equal(robot.fk(q[0]), T[0])
+    np.testing.assert_array_equal(robot.fk(q[0], flange=True), robot.fk(q, flange=True)[0])
 
 
 def test_fk_rejects_wrong_joint_count(robot: RobotModel) -> None:

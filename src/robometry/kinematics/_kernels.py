@@ -288,12 +288,14 @@ def fk_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def fk_one_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
-    """Pose out (4, 4) of one configuration q (n,), robot 0 of the constants: the register
-    path of :func:`fk_mdh` without the batch's views (per-call costs that dominate one
-    pose). The caller allocates ``out``: NumPy's allocation is cheaper than boxing an
-    array numba allocated."""
-    _write_pose(out, _chain_one(q, rows[0], ends[0, 0]), ends[0, 1])
+def fk_one_mdh(q, chain, out):  # type: ignore[no-untyped-def]
+    """Pose out (4, 4) of one configuration q (n,): the register path of :func:`fk_mdh`
+    without the batch's views (per-call costs dominate one pose), for one robot's
+    constants in one array ``chain`` (n + 2, ROW) = [rows, base, end] (the last two as
+    12-vectors). The caller allocates ``out``: NumPy's allocation is cheaper than
+    boxing an array numba allocated."""
+    n = q.shape[0]
+    _write_pose(out, _chain_one(q, chain[:n], chain[n]), chain[n + 1])
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})

@@ -104,13 +104,17 @@ class PackedChain:
     """The constants of :class:`ChainConstants` in the packed layout of the
     structure-of-arrays kernels (``_kernels.ROW``): rows (R, n, ROW), and
     [base, tool] / [base, flange] as (R, 2, 12); ``q_shape`` = (n,), the shape of one
-    configuration."""
+    configuration; ``one_tool`` / ``one_flange`` (n + 2, ROW): robot 0's rows, base and
+    end in one array for :func:`~robometry.kinematics._kernels.fk_one_mdh` (every array
+    argument adds to the per-call cost that dominates one pose)."""
 
     chain: ChainConstants
     rows: FloatArray
     tool: FloatArray
     flange: FloatArray
     q_shape: tuple[int]
+    one_tool: FloatArray
+    one_flange: FloatArray
 
 
 def _twelve(T: FloatArray) -> FloatArray:
@@ -128,8 +132,16 @@ def packed(c: ChainConstants) -> PackedChain:
     rows[..., 13] = c.slide
     rows[..., 14] = (c.M[..., 0, 0] == 1.0) & (c.M[..., 0, 2] == 0.0)  # β = 0: M = Rx(α)
     base = _twelve(c.base)
-    return PackedChain(c, rows, np.ascontiguousarray(np.stack([base, _twelve(c.tool)], 1)),
-                       np.ascontiguousarray(np.stack([base, _twelve(c.flange)], 1)), (n,))
+    tool = np.ascontiguousarray(np.stack([base, _twelve(c.tool)], 1))
+    flange = np.ascontiguousarray(np.stack([base, _twelve(c.flange)], 1))
+
+    def one(ends: FloatArray) -> FloatArray:
+        o = np.zeros((n + 2, _kernels.ROW))
+        o[:n] = rows[0]
+        o[n:, :12] = ends[0]
+        return o
+
+    return PackedChain(c, rows, tool, flange, (n,), one(tool), one(flange))
 
 
 _CACHE_ATTRIBUTE = "_kinematics_constants"
@@ -176,7 +188,7 @@ def one_pose(model: RobotModel, q: FloatArray, flange: bool) -> FloatArray | Non
     if q.shape != c.q_shape or q.dtype is not _F64 or not q.flags.c_contiguous:
         return None
     pose = np.empty((4, 4))
-    _kernels.fk_one_mdh(q, c.rows, c.flange if flange else c.tool, pose)
+    _kernels.fk_one_mdh(q, c.one_flange if flange else c.one_tool, pose)
     return pose
 
 
