@@ -7,7 +7,7 @@ import pytest
 
 import robometry
 from robometry.kinematics.fk import fk
-from robometry.kinematics.row_variants import differing_row, variant_positions
+from robometry.kinematics.row_variants import differing_row, variant_chain, variant_positions
 
 
 @pytest.mark.parametrize("name", ["abb-irb1410", "ur5", "kuka-kr240", "fanuc-r2000ic-165f"])
@@ -23,6 +23,8 @@ def test_every_single_parameter_variant_matches_its_own_chain(name: str) -> None
               positions=True)
     assert got.shape == (len(V), 2, 70, 3)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+    # prepared once, the same variants give the same positions to the bit
+    np.testing.assert_array_equal(variant_positions(model, q, variant_chain(model, V)), got)
     which = differing_row(model, V)
     assert which[n_params] == -2 and which[n_params + 1] == model.n_joints + 1
     assert set(which[:n_params]) <= set(range(-1, model.n_joints + 1))

@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 import robometry
+from robometry.analysis.sensitivity import PAPER_PARAMETERS, joint_parallel_to_gravity
 from robometry.analysis.workspace import workspace_map
+from robometry.kinematics.fk import fk
+from robometry.kinematics.row_variants import variant_positions
 from robometry.simulation.errors import load_errors
-from robometry.stiffness import Payload, compensated_command, deflected
+from robometry.stiffness import Payload, compensated_command, compliance, deflected, gravity_torques
 
 
 def test_map_entries_are_the_ap_of_each_error_applied_alone() -> None:
@@ -44,3 +47,41 @@ def test_map_entries_are_the_ap_of_each_error_applied_alone() -> None:
                                    atol=1e-12, err_msg=name)
         n_checked += 1
     assert n_checked >= 28
+
+
+def test_map_keeps_the_numbers_of_the_variant_by_variant_evaluation() -> None:
+    """The map's fast path (prepared variants, the model's cached constants for the
+    stiffness variants, distances written into the columns) against the evaluation it
+    replaced, one variant array at a time through the public functions: the same
+    numbers (to the bit on one machine; 1e-12 relative allows another CPU's SIMD sums)."""
+    abb = robometry.load_robot("abb-irb1410").with_tool(np.array([0, 0, 0.12, 0, 0, 0]))
+    errors = load_errors("paper", abb)
+    load = Payload(5.0, np.array([0.03, 0.0, 0.06]))
+    wmap = workspace_map(abb, errors, np.random.default_rng(7), n_configs=300, payload=load,
+                         chunk=128)
+    q = wmap.q
+    p_cmd = fk(abb, q, positions=True)
+    want = np.full((len(q), len(PAPER_PARAMETERS) + abb.n_joints), np.nan)
+    kin = [j for j, name in enumerate(PAPER_PARAMETERS) if name in errors.kinematic]
+    V = np.repeat(abb.kinematic_vector()[None], len(kin), axis=0)
+    for row, j in enumerate(kin):
+        V[row, abb.parameter_names.index(PAPER_PARAMETERS[j])] += errors.kinematic[
+            PAPER_PARAMETERS[j]]
+    d = variant_positions(abb, q, V) - p_cmd
+    want[:, kin] = np.sqrt(np.einsum("...i,...i->...", d, d)).T
+    stiff = [i for i in range(abb.n_joints) if np.isfinite(abb.stiffness[i])
+             and np.isfinite(errors.stiffness_std[i]) and not joint_parallel_to_gravity(abb)[i]]
+    K = np.repeat(abb.stiffness[None], len(stiff), axis=0)
+    K[np.arange(len(stiff)), stiff] += errors.stiffness_std[stiff]
+    VK = np.repeat(abb.kinematic_vector()[None], len(stiff), axis=0)
+    tau = gravity_torques(abb, q, load)
+    q_cmd = q - compliance(abb.stiffness) * tau
+    q_att = deflected(abb, np.broadcast_to(q_cmd, (len(stiff), *q.shape)), load,
+                      stiffness_nm_per_rad=K, kinematic_vectors=VK,
+                      q_start=q_cmd + compliance(K)[:, None, :] * tau, iterations=2)
+    d = fk(abb, q_att, kinematic_vectors=VK, positions=True) - p_cmd
+    want[:, [len(PAPER_PARAMETERS) + i for i in stiff]] = np.sqrt(
+        np.einsum("...i,...i->...", d, d)).T
+    np.testing.assert_array_equal(np.isnan(wmap.sensitivity), np.isnan(want))
+    np.testing.assert_allclose(wmap.sensitivity, want, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(wmap.positions, p_cmd)

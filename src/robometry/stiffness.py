@@ -169,6 +169,9 @@ def joint_deflection(
     c = compliance(k)
     if c.ndim == 2:  # one row per variant: broadcast over the variant's own batch
         c = c.reshape(c.shape[0], *([1] * (tau.ndim - 2)), c.shape[1])
+    if np.broadcast_shapes(tau.shape, c.shape) == tau.shape:
+        tau *= c  # in place: the torques are a fresh array (a product saved on large batches)
+        return tau
     deflection: FloatArray = c * tau
     return deflection
 
@@ -199,8 +202,13 @@ def deflected(
     q_command = np.asarray(q_command, dtype=np.float64)
     q = q_command.copy() if q_start is None else np.asarray(q_start, dtype=np.float64)
     for _ in range(iterations):
-        q = q_command + joint_deflection(robot, q, payload, stiffness_nm_per_rad, gravity_m_s2,
-                                         kinematic_vectors)
+        step = joint_deflection(robot, q, payload, stiffness_nm_per_rad, gravity_m_s2,
+                                kinematic_vectors)
+        if np.broadcast_shapes(step.shape, q_command.shape) == step.shape:
+            step += q_command  # in place: the same sum without a fresh array
+        else:
+            step = step + q_command
+        q = step
     return q
 
 

@@ -19,11 +19,12 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from numba import njit
 
 from robometry.analysis.sensitivity import PAPER_PARAMETERS, joint_parallel_to_gravity
 from robometry.executor import Executor, Progress, chunk_slices, default_executor
 from robometry.kinematics.fk import fk
-from robometry.kinematics.row_variants import variant_positions
+from robometry.kinematics.row_variants import VariantChain, variant_chain, variant_positions
 from robometry.robot.model import RobotModel
 from robometry.simulation.errors import ErrorModel
 from robometry.spatial import FloatArray
@@ -46,37 +47,46 @@ class WorkspaceMap:
     sensitivity: FloatArray
 
 
-def _ap(attained: FloatArray, command: FloatArray) -> FloatArray:
-    """AP_P [m] of a deterministic error (ISO 9283 clause 7.2.1: the barycentre of
-    identical cycles is the attained position itself)."""
-    d = attained - command
-    result: FloatArray = np.sqrt(np.einsum("...i,...i->...", d, d))
-    return result
+@njit(cache=True, nogil=True)
+def _ap_columns(attained, command, columns, out):  # type: ignore[no-untyped-def]
+    """out[i, columns[r]] = AP_P [m] of variant r at configuration i: the distance of the
+    attained position ``attained`` (R, C, 3) from the commanded one ``command`` (C, 3)
+    (ISO 9283 clause 7.2.1: the barycentre of identical cycles of a deterministic error is
+    the attained position itself). The squares add in the order of NumPy's einsum (x + z,
+    then y), so the map keeps its numbers to the bit."""
+    for r in range(attained.shape[0]):
+        col = columns[r]
+        for i in range(attained.shape[1]):
+            dx = attained[r, i, 0] - command[i, 0]
+            dy = attained[r, i, 1] - command[i, 1]
+            dz = attained[r, i, 2] - command[i, 2]
+            out[i, col] = np.sqrt((dx * dx + dz * dz) + dy * dy)
 
 
-def _map_chunk(model: RobotModel, payload: Payload | None, V: FloatArray, kin: list[int],
-               K: FloatArray, stiff: list[int], n_params: int, qc: FloatArray
-               ) -> tuple[FloatArray, FloatArray]:
+def _map_chunk(model: RobotModel, payload: Payload | None, variants: VariantChain,
+               kin: list[int], K: FloatArray, stiff: list[int], n_params: int,
+               qc: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Positions (C, 3) [m] and the map rows (C, P + n) [m] of configurations qc (C, n):
-    kinematic variants ``V`` for the columns ``kin``, stiffness variants ``K`` for the
-    joints ``stiff`` (columns ``n_params + i``)."""
-    out = np.full((len(qc), n_params + model.n_joints), np.nan)
+    kinematic variants ``variants`` for the columns ``kin``, stiffness variants ``K`` for
+    the joints ``stiff`` (columns ``n_params + i``)."""
+    out = np.empty((len(qc), n_params + model.n_joints))
+    stiff_columns = [n_params + i for i in stiff]
+    out[:, sorted(set(range(out.shape[1])) - {*kin, *stiff_columns})] = np.nan
     p_cmd = fk(model, qc, positions=True)
     if kin:
-        out[:, kin] = _ap(variant_positions(model, qc, V), p_cmd).T
+        _ap_columns(variant_positions(model, qc, variants), p_cmd, np.array(kin, np.int64), out)
     if stiff:
         # The controller commands qc − Δθ(qc), which its own stiffness deflects back to
         # qc; a variant (one joint's stiffness off) settles near qc, so the fixed point
-        # starts there, from the torques at qc that the command already needed.
+        # starts there, from the torques at qc that the command already needed. Every
+        # variant has the nominal kinematics: the model's own (cached) constants.
         tau = gravity_torques(model, qc, payload)
         q_cmd = qc - compliance(model.stiffness) * tau
-        VK = np.repeat(model.kinematic_vector()[None], len(stiff), axis=0)
         q_start = q_cmd + compliance(K)[:, None, :] * tau
         q_att = deflected(model, np.broadcast_to(q_cmd, (len(stiff), *qc.shape)), payload,
-                          stiffness_nm_per_rad=K, kinematic_vectors=VK, q_start=q_start,
-                          iterations=2)
-        p = fk(model, q_att, kinematic_vectors=VK, positions=True)
-        out[:, [n_params + i for i in stiff]] = _ap(p, p_cmd).T
+                          stiffness_nm_per_rad=K, q_start=q_start, iterations=2)
+        _ap_columns(fk(model, q_att, positions=True), p_cmd, np.array(stiff_columns, np.int64),
+                    out)
     return p_cmd, out
 
 
@@ -109,7 +119,8 @@ def workspace_map(
         K[row, i] += k_std[i]
     slices = chunk_slices(n_configs, chunk)
     parts = (executor or default_executor()).map(
-        partial(_map_chunk, model, payload, V, kin, K, stiff, len(parameters)),
+        partial(_map_chunk, model, payload, variant_chain(model, V), kin, K, stiff,
+                len(parameters)),
         (q[sl] for sl in slices), [sl.stop - sl.start for sl in slices], progress)
     positions = np.concatenate([p for p, _ in parts]) if parts else np.empty((0, 3))
     out = np.concatenate([o for _, o in parts]) if parts else np.empty((0, len(parameters) + n))

@@ -11,6 +11,8 @@ Variants that differ in more than one row run through :func:`~robometry.kinemati
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
@@ -155,29 +157,57 @@ def differing_row(model: RobotModel, vectors: ArrayLike) -> NDArray[np.int64]:
     return np.where(count == 0, n + 1, np.where(count == 1, first, -2)).astype(np.int64)
 
 
-def variant_positions(model: RobotModel, q: ArrayLike, vectors: ArrayLike) -> FloatArray:
-    """Measuring-point positions (R, ..., 3) [m] of the R variants ``vectors`` (R, P) of
-    ``model`` (see ``RobotModel.kinematic_vector``), every variant at the same joint
-    variables q (..., n) [rad, m]; equal to ``fk(model, q_r, kinematic_vectors=vectors,
-    positions=True)`` with q repeated per variant, to rounding."""
+@dataclass(frozen=True)
+class VariantChain:
+    """R variants of a model prepared for :func:`variant_positions` (built once, used for
+    any number of configurations): ``vectors`` (R, P); the variants ``single`` that
+    differ in at most one row, with that row ``which`` (−1 the base, n the tool or
+    none), its packed constants ``rows`` (S, ROW) and ``ends`` (S, 12); the others
+    ``multi``, run through :func:`~robometry.kinematics.fk.fk`."""
+
+    vectors: FloatArray
+    single: NDArray[np.int64]
+    which: NDArray[np.int64]
+    rows: FloatArray
+    ends: FloatArray
+    multi: NDArray[np.int64]
+
+
+def variant_chain(model: RobotModel, vectors: ArrayLike) -> VariantChain:
+    """The variants ``vectors`` (R, P) of ``model`` prepared for
+    :func:`variant_positions`."""
     V = np.atleast_2d(np.asarray(vectors, dtype=np.float64))
-    qb, lead = as_joint_batch(model, q)
     n = model.n_joints
     which = differing_row(model, V)
-    out = np.empty((len(V), len(qb), 3))
     single = np.flatnonzero(which >= -1)
+    w = np.minimum(which[single], n)  # "none" → the tool, which equals the nominal one
+    rows, ends = np.empty((0, _kernels.ROW)), np.empty((0, 12))
     if len(single):
-        nominal = _cached(model)
         var = packed(_constants(model, V[single]))
-        w = np.minimum(which[single], n)  # "none" → the tool, which equals the nominal one
-        vrows = var.rows[np.arange(len(single)), np.clip(w, 0, n - 1)]
-        vends = np.where((w == BASE)[:, None], var.tool[:, 0], var.tool[:, 1])
-        part = np.empty((len(single), len(qb), 3))
-        _positions(qb, nominal.rows[0], nominal.tool[0], np.ascontiguousarray(w),
-                   np.ascontiguousarray(vrows), np.ascontiguousarray(vends), part)
-        out[single] = part
-    multi = np.flatnonzero(which == -2)
-    if len(multi):
-        out[multi] = fk(model, np.broadcast_to(qb, (len(multi), *qb.shape)),
-                        kinematic_vectors=V[multi], positions=True)
-    return out.reshape(len(V), *lead, 3)
+        rows = var.rows[np.arange(len(single)), np.clip(w, 0, n - 1)]
+        ends = np.where((w == BASE)[:, None], var.tool[:, 0], var.tool[:, 1])
+    return VariantChain(V, single, np.ascontiguousarray(w), np.ascontiguousarray(rows),
+                        np.ascontiguousarray(ends), np.flatnonzero(which == -2))
+
+
+def variant_positions(model: RobotModel, q: ArrayLike,
+                      vectors: ArrayLike | VariantChain) -> FloatArray:
+    """Measuring-point positions (R, ..., 3) [m] of the R variants ``vectors`` (R, P) of
+    ``model`` (see ``RobotModel.kinematic_vector``; or a :class:`VariantChain` of them),
+    every variant at the same joint variables q (..., n) [rad, m]; equal to
+    ``fk(model, q_r, kinematic_vectors=vectors, positions=True)`` with q repeated per
+    variant, to rounding."""
+    v = vectors if isinstance(vectors, VariantChain) else variant_chain(model, vectors)
+    qb, lead = as_joint_batch(model, q)
+    out = np.empty((len(v.vectors), len(qb), 3))
+    if len(v.single):
+        # every variant one-row (the usual case): the kernel writes the result itself
+        part = out if len(v.single) == len(out) else np.empty((len(v.single), len(qb), 3))
+        nominal = _cached(model)
+        _positions(qb, nominal.rows[0], nominal.tool[0], v.which, v.rows, v.ends, part)
+        if part is not out:
+            out[v.single] = part
+    if len(v.multi):
+        out[v.multi] = fk(model, np.broadcast_to(qb, (len(v.multi), *qb.shape)),
+                          kinematic_vectors=v.vectors[v.multi], positions=True)
+    return out.reshape(len(v.vectors), *lead, 3)
