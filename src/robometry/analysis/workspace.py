@@ -54,13 +54,15 @@ def _ap_columns(attained, command, columns, out):  # type: ignore[no-untyped-def
     (ISO 9283 clause 7.2.1: the barycentre of identical cycles of a deterministic error is
     the attained position itself). The squares add in the order of NumPy's einsum (x + z,
     then y), so the map keeps its numbers to the bit."""
-    for r in range(attained.shape[0]):
-        col = columns[r]
-        for i in range(attained.shape[1]):
-            dx = attained[r, i, 0] - command[i, 0]
-            dy = attained[r, i, 1] - command[i, 1]
-            dz = attained[r, i, 2] - command[i, 2]
-            out[i, col] = np.sqrt((dx * dx + dz * dz) + dy * dy)
+    C = attained.shape[1]
+    for i0 in range(0, C, 256):  # a block of rows of ``out`` at a time stays in L1
+        for r in range(attained.shape[0]):
+            col = columns[r]
+            for i in range(i0, min(i0 + 256, C)):
+                dx = attained[r, i, 0] - command[i, 0]
+                dy = attained[r, i, 1] - command[i, 1]
+                dz = attained[r, i, 2] - command[i, 2]
+                out[i, col] = np.sqrt((dx * dx + dz * dz) + dy * dy)
 
 
 def _map_chunk(model: RobotModel, payload: Payload | None, variants: VariantChain,
