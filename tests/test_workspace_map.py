@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 import robometry
@@ -85,3 +87,18 @@ def test_map_keeps_the_numbers_of_the_variant_by_variant_evaluation() -> None:
     np.testing.assert_array_equal(np.isnan(wmap.sensitivity), np.isnan(want))
     np.testing.assert_allclose(wmap.sensitivity, want, rtol=1e-12, atol=0)
     np.testing.assert_array_equal(wmap.positions, p_cmd)
+
+
+def test_map_without_kinematic_or_stiffness_errors_leaves_those_columns_nan() -> None:
+    abb = robometry.load_robot("abb-irb1410")
+    errors = load_errors("paper", abb)
+    # without kinematic errors the kinematic columns are NaN; without stiffness errors the
+    # stiffness columns are
+    for partial_errors, nan_in_stiffness in ((dataclasses.replace(errors, kinematic={}), False),
+                                             (dataclasses.replace(errors, stiffness_std=None),
+                                              True)):
+        wmap = workspace_map(abb, partial_errors, np.random.default_rng(1), n_configs=5)
+        for j, name in enumerate(wmap.parameters):
+            if (name.startswith("k") and name[1:].isdigit()) == nan_in_stiffness:
+                assert np.isnan(wmap.sensitivity[:, j]).all(), name
+        assert np.isfinite(wmap.sensitivity).any()
