@@ -69,6 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from robometry.errors import KinematicsError, UnreachableError
+from robometry.kinematics import _ik_branches as _b
 from robometry.kinematics import _ik_kernels as _k
 from robometry.kinematics import _ik_numeric as _n
 from robometry.kinematics import _threads
@@ -215,6 +216,7 @@ class _Plan:
     lo: FloatArray  # joint limits with their slack [rad]
     hi: FloatArray
     reach: float  # [m] ≥ every distance from a joint axis to the measuring point
+    proj: RobotModel | None  # the structural projection (MDH form)
 
 
 _PLANS: weakref.WeakKeyDictionary[RobotModel, _Plan] = weakref.WeakKeyDictionary()
@@ -230,11 +232,11 @@ def _plan(model: RobotModel) -> _Plan:
     c = chain(model)
     reach = float(np.linalg.norm(c.pA, axis=-1).sum() + np.linalg.norm(c.tool[:3, 3]))
     if kind is None:
-        plan = _Plan(None, np.inf, (), False, lo, hi, reach)
+        plan = _Plan(None, np.inf, (), False, lo, hi, reach, None)
     else:
         proj = _projection(mdh, kind)
         plan = _Plan(kind, _pattern_deviation(mdh, kind), _kernel_constants(proj, kind),
-                     _wrist_flips_by_pi(proj), lo, hi, reach)
+                     _wrist_flips_by_pi(proj), lo, hi, reach, proj)
     _PLANS[model] = plan
     return plan
 
@@ -294,6 +296,12 @@ def _closed_form(
     return q, code
 
 
+def _projection_branches(plan: _Plan, Tp: FloatArray) -> FloatArray:
+    """The projection's 8 branches (M, 8, 6) for targets Tp (M, 4, 4), no limits."""
+    return _closed_form(plan, np.ascontiguousarray(Tp), np.zeros((1, 6)), False, False,
+                        _POLISH_SLACK)[0]
+
+
 def _solve_all(
     model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool, nan_bad: bool = False,
     want: NDArray[np.bool_] | None = None, threads: int | None = None,
@@ -347,6 +355,12 @@ def _solve_all(
             _polish_slowly(model, Tb, ref, q, code, resid, slow, starts.reshape(-1, 6)[slow],
                            start_flat[slow], not coupled, nan_bad and not coupled)
         _fold_partners(model, Tb, ref, q, code, resid, starts, start_code, not coupled)
+        assert plan.proj is not None
+        lo, hi = (plan.lo, plan.hi) if not coupled else (np.full(6, -np.inf),
+                                                         np.full(6, np.inf))
+        _b.complete(model, plan.proj, lambda Tp: _projection_branches(plan, Tp), Tb, ref, q,
+                    code, resid, starts, start_code, lo, hi, float(plan.args[-1][4]),
+                    nan_bad and not coupled)
     if coupled:  # the limits bound the controller values: fold and check those
         ok = code == _k.CODE_OK
         q[ok], code[ok] = fold_model_joints(model, q[ok],
