@@ -67,7 +67,8 @@ shoulder's partner has the other elbow sign too: t3's sign follows the shoulder'
 
 _SAME = 1e-8  # [rad] two solutions closer than this (every joint, mod 2π) are one
 _FOLD_H = 0.02  # [rad] half-spacing of the quadratic fit of the fold equation
-_FOLD_ITER = 50  # damped least squares iterations from a fold start
+_FOLD_ITER = 50  # damped least squares iterations from a fold or valley start
+_SPREAD_ITER = 30  # from a spread start (those that converge take up to ~25)
 _TOL = 1e-12  # [m, rad] as the polish
 _FOLD_RESID = 1e-3  # [m] see complete()
 
@@ -211,7 +212,7 @@ def valley_starts(model: RobotModel, Tb: FloatArray, q0: FloatArray) -> FloatArr
             u = u * np.where(np.einsum("ma,ma->m", u, u_prev) < 0.0, -1.0, 1.0)[:, None]
         coef = np.einsum("mai,ma->mi", U[:, :, :5], e) / np.maximum(Sv[:, :5], 1e-300)
         q = q + np.einsum("mi,mij->mj", coef, Vt[:, :5, :])
-        phi = np.einsum("ma,ma->m", u, pose_error(model, T2, q))
+        phi = np.einsum("ma,ma->m", u, e)  # unchanged by the correction to first order
         if phi_prev is not None and q_prev is not None:
             cross = np.sign(phi) != np.sign(phi_prev)
             w = phi_prev / np.where(cross, phi_prev - phi, 1.0)
@@ -221,22 +222,32 @@ def valley_starts(model: RobotModel, Tb: FloatArray, q0: FloatArray) -> FloatArr
     return np.concatenate([out[:M], out[M:]], axis=1)
 
 
+def _beyond_limits(q: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """(M,): how far [rad] the nearest whole-turn representation of joints q (M, 6)
+    lies beyond [lo, hi], the largest over the joints (0 within the limits)."""
+    two_pi = 2.0 * np.pi
+    width = hi - lo
+    with np.errstate(invalid="ignore"):
+        r = np.mod(q - lo, two_pi)
+        out = np.where((width >= two_pi) | (r <= width), 0.0,
+                       np.minimum(r - width, two_pi - r))
+    return np.asarray(np.nan_to_num(out, nan=0.0).max(axis=1))
+
+
 def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """(N, 8): solved branches whose solution an earlier branch of the target holds
-    (every joint within :data:`_SAME`, mod 2π) — sorted first joints find the few
-    candidate targets."""
-    t1 = np.where(ok, _wrap(q[:, :, 0]), np.nan)
-    t1s = np.sort(t1, axis=1)  # NaN last
-    with np.errstate(invalid="ignore"):
-        close = (np.diff(t1s, axis=1) < _SAME).any(axis=1)
-        close |= np.nanmin(t1s, axis=1) + 2.0 * np.pi - np.nanmax(t1s, axis=1) < _SAME
+    (every joint within :data:`_SAME`, mod 2π); the first joint finds the candidates."""
     dup = np.zeros_like(ok)
-    rows = np.flatnonzero(close & (ok.sum(axis=1) > 1))
-    for a in range(8):
-        for b in range(a + 1, 8):
-            both = rows[ok[rows, a] & ok[rows, b]]
-            same = np.abs(_wrap(q[both, a] - q[both, b])).max(axis=-1) < _SAME
-            dup[both[same], b] = True
+    two_pi = 2.0 * np.pi
+    with np.errstate(invalid="ignore"):
+        for a in range(8):
+            for b in range(a + 1, 8):
+                d1 = np.abs(q[:, a, 0] - q[:, b, 0])
+                near = np.flatnonzero(np.minimum(d1, np.abs(d1 - two_pi)) < _SAME)
+                if near.size:
+                    near = near[ok[near, a] & ok[near, b]]
+                    same = np.abs(_wrap(q[near, a] - q[near, b])).max(axis=-1) < _SAME
+                    dup[near[same], b] = True
     return dup
 
 
@@ -244,7 +255,7 @@ def complete(
     model: RobotModel, proj: RobotModel, solve: ProjectionSolver, Tb: FloatArray,
     ref: FloatArray, q: FloatArray, code: NDArray[np.uint8], resid: FloatArray,
     starts: FloatArray, start_code: NDArray[np.uint8], lo: FloatArray, hi: FloatArray,
-    theta5: float, nan_bad: bool,
+    theta5: float, deviation: float, nan_bad: bool,
 ) -> None:
     """Find the branches the fast polish missed, in place on q (N, 8, 6), code (N, 8)
     and resid (N, 8) [m]: branches that had a start (``start_code`` 0, or clipped and
@@ -263,6 +274,18 @@ def complete(
     bad = (code != _k.CODE_OK) & ((code < _k.CODE_LIMIT) | (code == _n.CODE_NOT_CONVERGED))
     failed = bad & ((start_code == _k.CODE_OK)
                     | ((start_code >= _k.CODE_CLIPPED) & (resid <= _FOLD_RESID)))
+    # a start at a singular wrist, refused as beyond the limits: its free angle was
+    # arbitrary, the true model's solution may lie within them (where the start is
+    # not farther beyond than the free angle can move — ``deviation`` [m, rad], the
+    # model's distance from the pattern, over |sin t5|, with a factor 10 — about
+    limit = np.flatnonzero(((code >= _k.CODE_LIMIT) & (code < _n.CODE_NOT_CONVERGED)
+                            & (start_code == _k.CODE_OK)).ravel())
+    # arbitrary: t4 moves by about deviation / |sin t5| between projection and model)
+    sl = starts.reshape(-1, 6)[limit]
+    sin5 = np.abs(np.sin(sl[:, 4] + theta5))
+    sw = sin5 < _WRIST_SINGULAR
+    excess = _beyond_limits(sl[sw], lo, hi)
+    failed.ravel()[limit[sw][sin5[sw] * excess <= 10.0 * deviation]] = True
     dup = _duplicates(q, ok)
     rows_f, br_f = np.nonzero(failed)
     rows_d, br_d = np.nonzero(dup)
@@ -287,30 +310,34 @@ def complete(
     rows = np.concatenate([rows_f[first], rows_d, rows_m])
     q0 = np.concatenate([starts[rows_f[first], br_f[first]], q[rows_d, br_d], q[rows_m, br_m]])
     fs, real = fold_starts(model, Tb[rows], q0)
-    new_rows, new_q = [np.repeat(rows, 2)[real.repeat(2)]], [fs[real].reshape(-1, 6)]
-    wrist = failed[rows_f, br_f] & (np.abs(np.sin(starts[rows_f, br_f, 4] + theta5))
-                                    < _WRIST_SINGULAR)
-    if wrist.any():
-        rows_w = rows_f[wrist]
-        sv = valley_starts(model, Tb[rows_w], starts[rows_w, br_f[wrist]])
-        found = np.isfinite(sv).all(axis=-1)
-        new_rows.append(np.repeat(rows_w, sv.shape[1])[found.ravel()])
-        new_q.append(sv[found])
     shared = rows_d, br_d
-    _place(model, proj, solve, Tb, ref, q, code, resid, ok, dup, np.concatenate(new_rows),
-           np.concatenate(new_q), shared, lo, hi, nan_bad)
+    fs_rows, fs_q = np.repeat(rows, 2)[real.repeat(2)], fs[real].reshape(-1, 6)
+    _place(model, proj, solve, Tb, ref, q, code, resid, ok, dup, fs_rows, fs_q, shared, lo,
+           hi, nan_bad)
+    none = np.empty(0, dtype=np.intp)
     # what is left at an unclipped start (a second singularity: wrist and elbow, or
     # the other angles of a singular shoulder fixed arbitrarily), or of a target with
     # no branch at all: starts spread along the two least well-conditioned directions
-    hard = failed & (code != _k.CODE_OK) & ((start_code == _k.CODE_OK)
-                                            | ~ok.any(axis=1)[:, None])
+    hard = failed & ~ok & ((start_code == _k.CODE_OK) | ~ok.any(axis=1)[:, None])
     rows_h, br_h = np.nonzero(hard)
     if rows_h.size:
         sp = spread_starts(model, starts[rows_h, br_h])
-        none = np.empty(0, dtype=np.intp)
         _place(model, proj, solve, Tb, ref, q, code, resid, ok, np.zeros_like(ok),
                np.repeat(rows_h, sp.shape[1]), sp.reshape(-1, 6), (none, none), lo, hi,
-               nan_bad)
+               nan_bad, _SPREAD_ITER)
+    # and what is still left at a singular wrist: the walk along its valley
+    # (not for starts refused by the limits: rounds 1 and 2 cover those)
+    rows_w, br_w = np.nonzero(failed & ~ok & ((code < _k.CODE_LIMIT)
+                                              | (code >= _n.CODE_NOT_CONVERGED)))
+    wrist = np.abs(np.sin(starts[rows_w, br_w, 4] + theta5)) < _WRIST_SINGULAR
+    if wrist.any():
+        rows_w, br_w = rows_w[wrist], br_w[wrist]
+        sv = valley_starts(model, Tb[rows_w], starts[rows_w, br_w])
+        found = np.isfinite(sv).all(axis=-1)
+        if found.any():
+            _place(model, proj, solve, Tb, ref, q, code, resid, ok, np.zeros_like(ok),
+                   np.repeat(rows_w, sv.shape[1])[found.ravel()], sv[found], (none, none),
+                   lo, hi, nan_bad)
 
 
 def _place(
@@ -318,14 +345,14 @@ def _place(
     ref: FloatArray, q: FloatArray, code: NDArray[np.uint8], resid: FloatArray,
     ok: NDArray[np.bool_], dup: NDArray[np.bool_], rows: NDArray[np.intp], s: FloatArray,
     shared: tuple[NDArray[np.intp], NDArray[np.intp]], lo: FloatArray, hi: FloatArray,
-    nan_bad: bool,
+    nan_bad: bool, max_iter: int = _FOLD_ITER,
 ) -> None:
-    """Damped least squares from starts s (M, 6) of targets rows (M,); the converged
+    """Damped least squares (``max_iter``) from starts s (M, 6) of targets rows (M,); the converged
     solutions within the limits that the targets do not hold yet, and the ``shared``
     (rows, branches) ones, go to their branches (:func:`_assign`); ``ok`` updated."""
     rows_d, br_d = shared
     qs, conv, _, res = dls_flat(model, np.ascontiguousarray(Tb[rows]),
-                                np.ascontiguousarray(s), _TOL, _TOL, _FOLD_ITER)
+                                np.ascontiguousarray(s), _TOL, _TOL, max_iter)
     refs = ref[rows] if ref.shape[0] > 1 else np.broadcast_to(ref, qs.shape)
     qf, codes = fold_into_limits(qs, refs, lo, hi)
     keep = conv & (codes == _k.CODE_OK)

@@ -360,7 +360,7 @@ def _solve_all(
                                                          np.full(6, np.inf))
         _b.complete(model, plan.proj, lambda Tp: _projection_branches(plan, Tp), Tb, ref, q,
                     code, resid, starts, start_code, lo, hi, float(plan.args[-1][4]),
-                    nan_bad and not coupled)
+                    plan.deviation, nan_bad and not coupled)
     if coupled:  # the limits bound the controller values: fold and check those
         ok = code == _k.CODE_OK
         q[ok], code[ok] = fold_model_joints(model, q[ok],
