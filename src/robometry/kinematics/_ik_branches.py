@@ -238,16 +238,18 @@ def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """(N, 8): solved branches whose solution an earlier branch of the target holds
     (every joint within :data:`_SAME`, mod 2π); the first joint finds the candidates."""
     dup = np.zeros_like(ok)
-    two_pi = 2.0 * np.pi
+    t1 = np.ascontiguousarray(q[:, :, 0])
+    close = np.zeros(q.shape[0], dtype=bool)
     with np.errstate(invalid="ignore"):
-        for a in range(8):
-            for b in range(a + 1, 8):
-                d1 = np.abs(q[:, a, 0] - q[:, b, 0])
-                near = np.flatnonzero(np.minimum(d1, np.abs(d1 - two_pi)) < _SAME)
-                if near.size:
-                    near = near[ok[near, a] & ok[near, b]]
-                    same = np.abs(_wrap(q[near, a] - q[near, b])).max(axis=-1) < _SAME
-                    dup[near[same], b] = True
+        for a in range(7):
+            d1 = np.abs(t1[:, a:a + 1] - t1[:, a + 1:])
+            close |= ((d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)).any(axis=1)
+    rows = np.flatnonzero(close)
+    for a in range(8):
+        for b in range(a + 1, 8):
+            both = rows[ok[rows, a] & ok[rows, b]]
+            same = np.abs(_wrap(q[both, a] - q[both, b])).max(axis=-1) < _SAME
+            dup[both[same], b] = True
     return dup
 
 
@@ -271,21 +273,20 @@ def complete(
     :data:`CODE_DUPLICATE`. Folding toward ``ref`` (N or 1, 6) into [lo, hi] as the
     polish."""
     ok = code == _k.CODE_OK
-    bad = (code != _k.CODE_OK) & ((code < _k.CODE_LIMIT) | (code == _n.CODE_NOT_CONVERGED))
+    bad = ((code > _k.CODE_OK) & (code < _k.CODE_LIMIT)) | (code == _n.CODE_NOT_CONVERGED)
     failed = bad & ((start_code == _k.CODE_OK)
                     | ((start_code >= _k.CODE_CLIPPED) & (resid <= _FOLD_RESID)))
     # a start at a singular wrist, refused as beyond the limits: its free angle was
-    # arbitrary, the true model's solution may lie within them (where the start is
-    # not farther beyond than the free angle can move — ``deviation`` [m, rad], the
-    # model's distance from the pattern, over |sin t5|, with a factor 10 — about
-    limit = np.flatnonzero(((code >= _k.CODE_LIMIT) & (code < _n.CODE_NOT_CONVERGED)
-                            & (start_code == _k.CODE_OK)).ravel())
-    # arbitrary: t4 moves by about deviation / |sin t5| between projection and model)
-    sl = starts.reshape(-1, 6)[limit]
-    sin5 = np.abs(np.sin(sl[:, 4] + theta5))
-    sw = sin5 < _WRIST_SINGULAR
-    excess = _beyond_limits(sl[sw], lo, hi)
-    failed.ravel()[limit[sw][sin5[sw] * excess <= 10.0 * deviation]] = True
+    # arbitrary (t4 moves by about deviation / |sin t5| between projection and model),
+    # the true model's solution may lie within them where the start is not farther
+    # beyond than that (``deviation`` [m, rad], the model's distance from the pattern,
+    # with a factor 10)
+    sin5 = np.abs(np.sin(starts[:, :, 4] + theta5))
+    limit = np.flatnonzero(((sin5 < _WRIST_SINGULAR) & (code >= _k.CODE_LIMIT)
+                            & (code < _n.CODE_NOT_CONVERGED) & (start_code == _k.CODE_OK)
+                            ).ravel())
+    excess = _beyond_limits(starts.reshape(-1, 6)[limit], lo, hi)
+    failed.ravel()[limit[sin5.ravel()[limit] * excess <= 10.0 * deviation]] = True
     dup = _duplicates(q, ok)
     rows_f, br_f = np.nonzero(failed)
     rows_d, br_d = np.nonzero(dup)
