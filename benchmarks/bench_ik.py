@@ -45,6 +45,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import robometry  # noqa: E402
 from bench_kinematics import rtb_robot  # noqa: E402
 from robometry.files import atomic_write_text  # noqa: E402
+from robometry.kinematics import _ik_branches  # noqa: E402
+from robometry.kinematics._ik_branches import CODE_DUPLICATE  # noqa: E402
 from robometry.kinematics._threads import available_cores  # noqa: E402
 from robometry.kinematics.ik import ik, ik_all  # noqa: E402
 from robometry.robot import RobotModel  # noqa: E402
@@ -94,6 +96,44 @@ def own_branch_found(q_true: np.ndarray, sol_q: np.ndarray, valid: np.ndarray) -
     return np.asarray((np.where(valid, gap, np.inf) < 1e-7).any(axis=1))
 
 
+FAST_ONLY = "ik_all, fast path only (A/B: missed-branch search off)"
+
+
+def without_fallback(fn: Callable[[], Any]) -> Any:
+    """``fn()`` with the search for missed branches of a calibrated model
+    (``_ik_branches.complete``) switched off: the fast path alone, for the A/B."""
+    saved = _ik_branches.complete
+    _ik_branches.complete = lambda *args: None
+    try:
+        return fn()
+    finally:
+        _ik_branches.complete = saved
+
+
+def draws(names: tuple[str, ...], seeds: tuple[int, ...], n: int) -> list[str]:
+    """Accuracy of ``ik_all`` on further calibration draws (no timing): per robot and
+    seed, the share of targets with a valid branch and with their own."""
+    lines = ["", f"ik_all accuracy on other draws of the calibrated model ({n} targets each, "
+             "same targets' joints):", "",
+             "| robot | calibration seed | targets with a branch | with their own branch | "
+             "duplicates reported | max residual |", "|---|---|---|---|---|---|"]
+    for name in names:
+        for seed in seeds:
+            model = calibrated(robometry.load_robot(name), seed)
+            q = np.random.default_rng(2).uniform(model.q_min, model.q_max, size=(n, 6))
+            T = model.fk(q)
+            sol = ik_all(model, T, threads=1)
+            ok = sol.valid
+            ep, er = residual(model, sol.q[ok],
+                              np.broadcast_to(T[:, None], (*ok.shape, 4, 4))[ok])
+            dup = int((np.asarray(sol.status) == CODE_DUPLICATE).sum())
+            lines.append(f"| {name} | {seed} | {ok.any(axis=1).mean():.3%} | "
+                         f"{own_branch_found(q, sol.q, ok).mean():.3%} | {dup} | "
+                         f"{ep:.1e} m / {er:.1e} rad |")
+            print(lines[-1], flush=True)
+    return lines
+
+
 def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
           ) -> tuple[list[str], dict[str, float]]:
     base = robometry.load_robot(name)
@@ -108,6 +148,10 @@ def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
     routes: dict[str, Callable[[], Any]] = {
         "ik_all (8 branches)": lambda: ik_all(model, T, threads=1),
         all_key: lambda: ik_all(model, T, threads=cores),
+    }
+    if kind == "calibrated":  # A/B: the same call with the missed-branch search off
+        routes[FAST_ONLY] = lambda: without_fallback(lambda: ik_all(model, T, threads=1))
+    routes |= {
         "ik seeded": lambda: ik(model, T, seed=seed, threads=1),
         "ik unseeded": lambda: ik(model, T, threads=1),
     }
@@ -130,6 +174,17 @@ def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
                                      f"max residual {ep:.1e} m / {er:.1e} rad")
     same = np.array_equal(ik_all(model, T, threads=cores).q, sol.q, equal_nan=True)
     checks[all_key] = f"identical to 1 thread: {same}"
+    if kind == "calibrated":
+        fast = without_fallback(lambda: ik_all(model, T, threads=1))
+        changed = ((fast.valid != sol.valid)
+                   | (np.abs(np.nan_to_num(fast.q - sol.q)).max(axis=-1) > 0.0)).any(axis=1)
+        dup = int((np.asarray(sol.status) == CODE_DUPLICATE).sum())
+        checks[FAST_ONLY] = (
+            f"{fast.valid.any(axis=1).mean():.3%} with a branch, "
+            f"{own_branch_found(q, fast.q, fast.valid).mean():.3%} with their own; the "
+            f"search changes {int(changed.sum())} targets (bit-identical elsewhere): "
+            f"valid branches {int(fast.valid.sum())} → {int(sol.valid.sum())}, "
+            f"{dup} reported as duplicates")
     for key, fn in (("ik seeded", lambda: ik(model, T, seed=seed)),
                     ("ik unseeded", lambda: ik(model, T))):
         qs = fn()  # raises UnreachableError if any target is not solved
@@ -150,10 +205,14 @@ def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
     for key, ts in times.items():
         r_min, r_med = counts[key] / min(ts), counts[key] / float(np.median(ts))
         vs = ""
-        if not key.startswith("RTB"):
+        if not key.startswith("RTB") and key != FAST_ONLY:
             how = "seeded" if key == "ik seeded" else "unseeded"
             vs = ", ".join(f"{ref[key] / ref[f'RTB {m} {how}']:.1f}× RTB {m} {how}"
                            for m in ("ik_LM", "ik_NR"))
+        if key == FAST_ONLY:
+            med = {k: counts[k] / float(np.median(v)) for k, v in times.items()}
+            vs = (f"ik_all with the search: {ref['ik_all (8 branches)'] / ref[key]:.3f}× "
+                  f"(min), {med['ik_all (8 branches)'] / med[key]:.3f}× (median)")
         lines.append(f"| {name} | {kind} | {key} | {r_min:,.0f} | {r_med:,.0f} | {vs} | "
                      f"{checks[key]} |")
         print(lines[-1], flush=True)
@@ -165,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=20000, help="targets per robot and model")
     parser.add_argument("--rtb", type=int, default=200, help="targets for RTB's loop")
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3],
+                        help="calibration draws for the accuracy-only table")
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("RESULTS-ik.md"))
     args = parser.parse_args(argv)
     cores = available_cores()
@@ -185,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
                               f"{summ['any_branch']:.3%} | {summ['own_branch']:.3%} | "
                               f"{'yes' if fast else '**no**'} | "
                               f"{'yes' if solved else '**no**'} |")
+    target += draws(("abb-irb1410", "ur5"), tuple(args.seeds), args.n)
     load = os.getloadavg()
     head = [
         "# IK benchmark results", "",
@@ -195,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         f"- **threads**: 1 (NUMBA/OMP/OPENBLAS/MKL_NUM_THREADS=1), and {cores} for the "
         "'threads' row (ik_all(threads=…), slices of the batch)",
         f"- **command**: `python benchmarks/bench_ik.py --n {args.n} --rtb {args.rtb} "
-        f"--rounds {args.rounds}`",
+        f"--rounds {args.rounds} --seeds {' '.join(map(str, args.seeds))}`",
         f"- **method**: routes interleaved, {args.rounds} rounds after a warm-up; rate = "
         "targets / wall time; RTB is a Python loop over its subset; calibrated = every θ, "
         "d, a, α shifted by one draw of the paper's Table 3 standard deviations (seed 1)",

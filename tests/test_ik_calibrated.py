@@ -7,14 +7,32 @@ draw of the identified parameters' standard deviations of the paper's Table 3
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 
 import robometry
 from robometry.errors import KinematicsError, UnreachableError
-from robometry.kinematics.ik import ik, ik_all, ik_numeric, ik_solver_kind
+from robometry.kinematics import fk, geometric_jacobian
+from robometry.kinematics._ik_branches import (
+    CODE_DUPLICATE,
+    FOLD_MASKS,
+    branch_of,
+    complete,
+    det_signs,
+)
+from robometry.kinematics.ik import (
+    _plan,
+    _projection_branches,
+    ik,
+    ik_all,
+    ik_numeric,
+    ik_solver_kind,
+)
 from robometry.robot.model import RobotModel
 from robometry.spatial import FloatArray, rotvec_from_rot
 
@@ -83,9 +101,98 @@ def test_dense_calibrated_batch_all_solved(name: str) -> None:
     ep_b, er_b = errors(model, np.where(sol.valid[..., None], sol.q, 0.0), T[:2000, None])
     assert ep_b[sol.valid].max() <= 1e-10 and er_b[sol.valid].max() <= 1e-10
     # every branch, not one: the joints each target was made from are among its branches
-    # (both solutions at a fold: 99.5 % of these UR5 targets before, 99.7 % now)
+    # (99.5 % of these UR5 targets before the fold's second solution, 99.7 % with it,
+    # all since the fold solver and the wrist's valley, see _ik_branches)
     gap = np.abs((sol.q - q[:2000, None, :] + np.pi) % (2 * np.pi) - np.pi).max(axis=-1)
-    assert (np.where(sol.valid, gap, np.inf) < 1e-7).any(axis=1).mean() >= 0.997
+    assert (np.where(sol.valid, gap, np.inf) < 1e-7).any(axis=1).all()
+
+
+def own_branch(sol_q: FloatArray, valid: NDArray[np.bool_], q: FloatArray) -> NDArray[np.bool_]:
+    """Per target: whether a valid branch equals the joints q it was made from (1e-7)."""
+    gap = np.abs((sol_q - q[:, None, :] + np.pi) % (2 * np.pi) - np.pi).max(axis=-1)
+    return np.asarray((np.where(valid, gap, np.inf) < 1e-7).any(axis=1))
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_every_branch_of_a_dense_calibrated_batch(name: str) -> None:
+    """3000 targets from joints within the limits: every target gets valid branches
+    and the one it was made from; no solution is returned twice; the branches hold
+    the solutions of their own posture (branch_of); on a second draw of the model
+    at least 99.9 % (near-double roots at a fold and extra solutions of a near-singular
+    UR wrist remain, see _ik_branches)."""
+    for seed, share in ((1, 1.0), (3, 0.999)):
+        model = calibrated(MODELS[name], seed)
+        q = np.random.default_rng(2).uniform(model.q_min, model.q_max, size=(3000, 6))
+        T = model.fk(q)
+        sol = ik_all(model, T)
+        assert sol.valid.any(axis=1).all()
+        assert own_branch(sol.q, sol.valid, q).mean() >= share
+        ep, er = errors(model, np.where(sol.valid[..., None], sol.q, 0.0), T[:, None])
+        assert ep[sol.valid].max() <= 1e-10 and er[sol.valid].max() <= 1e-10
+        assert sol.status is not None
+        assert not np.isnan(sol.q[sol.valid]).any() and np.isnan(sol.q[~sol.valid]).all()
+        for a in range(8):  # no two valid branches of a target hold one solution
+            for b in range(a + 1, 8):
+                both = sol.valid[:, a] & sol.valid[:, b]
+                d = np.abs((sol.q[both, a] - sol.q[both, b] + np.pi) % (2 * np.pi) - np.pi)
+                assert (d.max(axis=-1) > 1e-8).all()
+        plan = _plan(model)
+        assert plan.proj is not None
+        rows, slots = np.nonzero(sol.valid)
+        _, label = branch_of(model, plan.proj, partial(_projection_branches, plan),
+                             sol.q[rows, slots])
+        assert (label == slots).mean() >= 0.999
+
+
+@pytest.mark.parametrize("name", ["abb-irb1410", "ur5", "kuka-kr240"])
+def test_branch_determinant_signs_alternate_across_folds(name: str) -> None:
+    """det J of the projection has one sign per branch, opposite across each fold."""
+    model = calibrated(robometry.load_robot(name), 1)
+    plan = _plan(model)
+    assert plan.proj is not None
+    solve = lambda Tp: _projection_branches(plan, Tp)  # noqa: E731
+    kappa = det_signs(plan.proj, solve)
+    for m in FOLD_MASKS:
+        assert np.all(kappa == -kappa[np.arange(8) ^ m])
+    q = np.random.default_rng(3).uniform(model.q_min, model.q_max, size=(300, 6))
+    qb = solve(fk(plan.proj, q))
+    fine = np.isfinite(qb).all(axis=-1)
+    det = np.linalg.det(geometric_jacobian(plan.proj, np.where(fine[..., None], qb, 0.0)))
+    far = fine & (np.abs(det) > 1e-9)
+    assert np.all(np.sign(det[far]) == np.broadcast_to(kappa, det.shape)[far])
+
+
+def test_duplicate_branches_are_reported() -> None:
+    """Two branches polished into one solution: the second gets CODE_DUPLICATE (NaN,
+    not valid) when no second solution exists across the fold."""
+    model = calibrated(MODELS["ur5"], 1)
+    q = np.random.default_rng(2).uniform(model.q_min, model.q_max, size=(1, 6))
+    sol = ik_all(model, model.fk(q))
+    code = np.array(sol.status, dtype=np.uint8)
+    qq = np.array(sol.q)
+    ok = code == 0
+    a = int(np.flatnonzero(ok[0])[0])
+    b = int(np.flatnonzero(ok[0])[1])
+    qq[0, b] = qq[0, a]  # as if branch b had converged to a's solution
+    plan = _plan(model)
+    assert plan.proj is not None
+    T = model.fk(q)
+    complete(model, plan.proj, lambda Tp: _projection_branches(plan, Tp), T, np.zeros((1, 6)),
+             qq, code, np.zeros((1, 8)), qq.copy(), np.zeros((1, 8), dtype=np.uint8),
+             plan.lo, plan.hi, 0.0, plan.deviation, True)
+    held = qq[0, code[0] == 0]
+    gaps = np.abs((held[:, None] - held[None] + np.pi) % (2 * np.pi) - np.pi).max(axis=-1)
+    assert (gaps + np.eye(len(held)) > 1e-8).all()  # no solution twice
+    shared = np.array(sol.q)[0, a]
+    holders = [s for s in (a, b) if code[0, s] == 0
+               and np.abs((qq[0, s] - shared + np.pi) % (2 * np.pi) - np.pi).max() < 1e-8]
+    assert len(holders) == 1  # the shared solution stays in one branch
+    other = b if holders == [a] else a
+    assert code[0, other] in (0, CODE_DUPLICATE)  # a second solution, or reported
+    if code[0, other] == CODE_DUPLICATE:
+        assert np.isnan(qq[0, other]).all()
+    else:
+        assert errors(model, qq[0, other], T[0])[0] <= 1e-10
 
 
 def test_threads_give_the_same_solutions(monkeypatch: pytest.MonkeyPatch) -> None:

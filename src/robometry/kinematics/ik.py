@@ -43,7 +43,12 @@ The closed forms are exact for any α1, a1, β1, d1, α2 (axes 1 and 2 not paral
 need α3 = β3 = 0 (axes 2 ∥ 3), a5 = a6 = 0 and, for a spherical wrist, d5 = 0; for
 a UR arm α4 = β4 = 0 (axes 3 ∥ 4). A model a little off this pattern (calibrated
 parameters) is solved on its *structural projection* — those parameters set to 0 —
-and every branch is then polished by damped least squares on the true model.
+and every branch is then polished by damped least squares on the true model. The
+few branches that polish misses (near a fold or a singular wrist) are searched for by
+a fold solver, spread starts and a walk along the wrist's valley, and a branch of the
+calibrated model is its posture — the projection's branch through the solution,
+corrected across the nearest fold by the sign of the Jacobian determinant
+(:mod:`robometry.kinematics._ik_branches`).
 
 Branches (index ``4·shoulder + 2·elbow + wrist``, names in :data:`BRANCHES`):
 
@@ -125,7 +130,9 @@ class IKSolutions:
     status
         (..., 8) uint8 codes: 0 solved, 1 out of reach (shoulder), 2 out of reach
         (elbow), 3 orientation out of reach (wrist), 10 + j joint j (0-based) outside
-        its limits, 20 polishing did not converge. None if not recorded.
+        its limits, 20 polishing did not converge, 21 the branch converged to another
+        branch's solution (a calibrated model, no second solution across the fold;
+        see :mod:`robometry.kinematics._ik_branches`). None if not recorded.
     """
 
     q: FloatArray
@@ -470,8 +477,10 @@ def ik_all(
     range exceeds 360° take the representation nearest 0. For a model slightly off
     its structural pattern (a calibrated model) the branches are solved on the
     structural projection and, with ``polish``, refined on the true model by a fused
-    Levenberg–Marquardt iteration (to 1e-12 m / rad, usually 2–3 steps); without
-    ``polish`` they are the projection's solutions. Raises :class:`KinematicsError`
+    Levenberg–Marquardt iteration (to 1e-12 m / rad, usually 2–3 steps); the rare
+    branches it misses near a fold or a singular wrist are searched for again (status
+    21 where a branch only found another branch's solution); without ``polish`` they
+    are the projection's solutions. Raises :class:`KinematicsError`
     for a model with no closed form (see :func:`ik_solver_kind`; such an arm has a
     continuum or an unknown number of solutions — use :func:`ik` with a seed or
     :func:`ik_numeric`); never raises for unreachable targets. ``threads``: threads
