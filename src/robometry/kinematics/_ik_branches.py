@@ -238,12 +238,13 @@ def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """(N, 8): solved branches whose solution an earlier branch of the target holds
     (every joint within :data:`_SAME`, mod 2π); the first joint finds the candidates."""
     dup = np.zeros_like(ok)
-    t1 = np.ascontiguousarray(q[:, :, 0])
+    t1 = np.ascontiguousarray(q[:, :, 0].T)  # (8, N): contiguous rows, fast to compare
     close = np.zeros(q.shape[0], dtype=bool)
     with np.errstate(invalid="ignore"):
-        for a in range(7):
-            d1 = np.abs(t1[:, a:a + 1] - t1[:, a + 1:])
-            close |= ((d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)).any(axis=1)
+        for a in range(8):
+            for b in range(a + 1, 8):
+                d1 = np.abs(t1[a] - t1[b])
+                close |= (d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)
     rows = np.flatnonzero(close)
     for a in range(8):
         for b in range(a + 1, 8):
@@ -281,12 +282,12 @@ def complete(
     # the true model's solution may lie within them where the start is not farther
     # beyond than that (``deviation`` [m, rad], the model's distance from the pattern,
     # with a factor 10)
-    sin5 = np.abs(np.sin(starts[:, :, 4] + theta5))
-    limit = np.flatnonzero(((sin5 < _WRIST_SINGULAR) & (code >= _k.CODE_LIMIT)
-                            & (code < _n.CODE_NOT_CONVERGED) & (start_code == _k.CODE_OK)
-                            ).ravel())
+    limit = np.flatnonzero(((code >= _k.CODE_LIMIT) & (code < _n.CODE_NOT_CONVERGED)
+                            & (start_code == _k.CODE_OK)).ravel())
+    sin5 = np.abs(np.sin(starts[..., 4].ravel()[limit] + theta5))
+    limit, sin5 = limit[sin5 < _WRIST_SINGULAR], sin5[sin5 < _WRIST_SINGULAR]
     excess = _beyond_limits(starts.reshape(-1, 6)[limit], lo, hi)
-    failed.ravel()[limit[sin5.ravel()[limit] * excess <= 10.0 * deviation]] = True
+    failed.ravel()[limit[sin5 * excess <= 10.0 * deviation]] = True
     dup = _duplicates(q, ok)
     rows_f, br_f = np.nonzero(failed)
     rows_d, br_d = np.nonzero(dup)
