@@ -39,6 +39,7 @@ branches the compiled polish leaves unsolved.
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections.abc import Callable
 
@@ -284,8 +285,10 @@ def complete(
     # with a factor 10)
     limit = np.flatnonzero(((code >= _k.CODE_LIMIT) & (code < _n.CODE_NOT_CONVERGED)
                             & (start_code == _k.CODE_OK)).ravel())
-    sin5 = np.abs(np.sin(starts[..., 4].ravel()[limit] + theta5))
-    limit, sin5 = limit[sin5 < _WRIST_SINGULAR], sin5[sin5 < _WRIST_SINGULAR]
+    t5 = starts.reshape(-1, 6)[limit, 4] + theta5
+    r5 = np.abs(t5 - np.pi * np.rint(t5 / np.pi))  # |sin t5| = sin r5 (cheaper than sin)
+    near = r5 < math.asin(_WRIST_SINGULAR)
+    limit, sin5 = limit[near], np.sin(r5[near])
     excess = _beyond_limits(starts.reshape(-1, 6)[limit], lo, hi)
     failed.ravel()[limit[sin5 * excess <= 10.0 * deviation]] = True
     dup = _duplicates(q, ok)
