@@ -52,7 +52,12 @@ from robometry.analysis.sobol import (  # noqa: E402
     sobol_json,
     sobol_sensitivity,
 )
-from robometry.executor import Executor, ThreadExecutor, open_executor  # noqa: E402
+from robometry.executor import (  # noqa: E402
+    DaskExecutor,
+    Executor,
+    ThreadExecutor,
+    open_executor,
+)
 from robometry.files import atomic_write_text  # noqa: E402
 from robometry.simulation.errors import TrackerNoise  # noqa: E402
 from robometry.study.pipeline import paper_config  # noqa: E402
@@ -66,7 +71,7 @@ CHUNK = 1024
 class Run:
     total_s: float
     evaluation_s: float
-    cpu_s: float
+    cpu_s: float  # this process and the Dask workers, if any
     json: str
 
     @property
@@ -75,11 +80,24 @@ class Run:
         return self.total_s - self.evaluation_s
 
 
+def _worker_cpu_s(executor: Executor | None) -> float:
+    """CPU time [s] (user + system) the local Dask workers' processes have used so far."""
+    if not isinstance(executor, DaskExecutor):
+        return 0.0
+    import psutil  # a dependency of distributed
+
+    times = [psutil.Process(pid).cpu_times()
+             for pid in executor.client.run(os.getpid).values()]
+    return sum(t.user + t.system for t in times)
+
+
 def _sobol(setup: StudySetup, n: int, executor: Executor | None,
            tracker: TrackerNoise | None = None) -> Run:
     """One Sobol' run; its evaluation from the progress calls (the first chunk's start
-    estimated as the first call minus one chunk's mean time)."""
+    estimated as the first call minus one chunk's mean time), its CPU time that of
+    this process and of the workers."""
     calls: list[float] = []
+    w0 = _worker_cpu_s(executor)
     c0, t0 = time.process_time(), time.perf_counter()
     r = sobol_sensitivity(setup.model, setup.plan.poses, setup.errors, np.random.default_rng(1),
                           point_names=setup.plan.names, samples=n, seed_q=setup.plan.joints,
@@ -87,6 +105,7 @@ def _sobol(setup: StudySetup, n: int, executor: Executor | None,
                           executor=executor,
                           progress=lambda done, total: calls.append(time.perf_counter()))
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    cpu += _worker_cpu_s(executor) - w0
     chunk = (calls[-1] - calls[0]) / max(len(calls) - 1, 1)
     return Run(total, calls[-1] - calls[0] + chunk, cpu, json.dumps(sobol_json(r)))
 
@@ -179,6 +198,8 @@ def main() -> None:
     ratio_t = [s.total_s / t.total_s for s, t in zip(serial, threads, strict=True)]
     best = min(serial, key=lambda r: r.total_s)
     amdahl = best.rest_s + best.evaluation_s / 2
+    cpu_ratio = (statistics.median(r.cpu_s for r in dask)
+                 / statistics.median(r.cpu_s for r in serial))
     fleet_robots = n_fleet * (D + 1 + 2)
     loaded = load_before[0] > 1.5 or load_after[0] > 2.5
     state = "loaded" if loaded else "quiet"
@@ -207,6 +228,8 @@ def main() -> None:
         f"{statistics.median(r.cpu_s for r in serial):.1f} | | |",
         f"| same on `local:2` | {min(r.total_s for r in dask):.1f} | "
         f"{statistics.median(r.total_s for r in dask):.1f} | | |",
+        f"| same, CPU time of the driver and both workers | {min(r.cpu_s for r in dask):.1f} | "
+        f"{statistics.median(r.cpu_s for r in dask):.1f} | | |",
         f"| ratio serial / `local:2` (per round) | {min(ratio):.2f} | "
         f"{statistics.median(ratio):.2f} | ≥ 1.6 on 2 free cores | "
         f"{'yes' if min(ratio) >= 1.6 else 'no'}{', ' + state} |",
@@ -221,7 +244,9 @@ def main() -> None:
         f"{best.rest_s:.1f} s; so two workers cannot beat {amdahl:.1f} s "
         f"(ratio {best.total_s / amdahl:.2f}). `local:2` runs, rest (driver) / evaluation: "
         + ", ".join(f"{r.rest_s:.1f} / {r.evaluation_s:.1f} s" for r in dask)
-        + f". LocalCluster start with the workers' warm-up {startup:.1f} s (not in the "
+        + f". CPU time of `local:2` (driver and workers) over serial: {cpu_ratio:.2f}"
+        " (Dask's own work; the steadier measure on a loaded machine)"
+        f". LocalCluster start with the workers' warm-up {startup:.1f} s (not in the "
         f"times). JSON of every `local:2` and 2-thread run identical to the serial one: "
         f"**{identical}**.",
         "",

@@ -18,11 +18,13 @@ from robometry.analysis.sobol import sobol_json, sobol_sensitivity
 from robometry.analysis.workspace import workspace_map
 from robometry.errors import InputError
 from robometry.executor import (
+    MAX_CHUNKS_PER_TASK,
     DaskExecutor,
     Executor,
     SerialExecutor,
     ThreadExecutor,
     chunk_slices,
+    chunks_per_task,
     default_executor,
     open_executor,
 )
@@ -94,6 +96,47 @@ def cluster() -> Iterator[Executor]:
         yield ex
 
 
+def test_dask_tasks_carry_several_chunks_and_end_with_single_ones() -> None:
+    for n, workers in ((148, 2), (9, 2), (1000, 16), (3, 1)):
+        batches, remaining = [], n
+        while remaining:
+            batches.append(min(remaining, chunks_per_task(remaining, workers)))
+            remaining -= batches[-1]
+        assert max(batches) <= MAX_CHUNKS_PER_TASK and batches[-1] == 1
+        assert batches == sorted(batches, reverse=True)  # big tasks first, single ones last
+    assert chunks_per_task(148, 2) == MAX_CHUNKS_PER_TASK and chunks_per_task(7, 2) == 1
+
+
+def test_a_local_cluster_keeps_chunk_order_and_progress_over_many_chunks(
+        cluster: Executor) -> None:
+    """More chunks than tasks: each task's chunks come back in order, one progress call
+    each, and a chunk's result is its own."""
+    x = np.arange(300.0)
+    slices = chunk_slices(300, 2)  # 150 chunks, tasks of up to 8
+    calls: list[tuple[int, int]] = []
+    out = cluster.map(_square_sum, (x[s] for s in slices), [2] * 150,
+                      lambda done, total: calls.append((done, total)))
+    assert out == [_square_sum(x[s]) for s in slices]
+    assert len(calls) == 150 and calls[-1] == (300, 300)
+    assert [done for done, _ in calls] == sorted(done for done, _ in calls)
+
+
+def test_a_local_cluster_runs_without_the_profiler_and_with_slow_health_checks(
+        cluster: Executor) -> None:
+    """Dask's statistical profiler and its 20 ms event-loop tick cost a local worker CPU
+    time taken from the chunks; robometry's LocalCluster runs without the first and
+    with a 500 ms tick, in the workers and in the scheduler."""
+    def settings(dask_worker: object) -> tuple[bool, float]:
+        callbacks = dask_worker.periodic_callbacks  # type: ignore[attr-defined]
+        return "profile" in callbacks, callbacks["tick"].callback_time
+
+    assert isinstance(cluster, DaskExecutor)
+    assert set(cluster.client.run(settings).values()) == {(False, 500.0)}
+    scheduler = cluster.client.run_on_scheduler(
+        lambda dask_scheduler: dask_scheduler.periodic_callbacks["tick"].callback_time)
+    assert scheduler == 500.0
+
+
 def test_chunks_threads_and_a_local_cluster_leave_the_numbers_unchanged(cluster: Executor) -> None:
     abb = robometry.load_robot("abb-irb1410").with_tool(np.array([0.03, 0.0, 0.12, 0, 0, 0]))
     errors = load_errors("paper", abb)
@@ -122,7 +165,7 @@ def test_sobol_json_is_the_same_serial_on_threads_and_on_local_2(cluster: Execut
     def run(executor: Executor | None) -> str:
         r = sobol_sensitivity(abb, abb.fk(q), load_errors("paper", abb), np.random.default_rng(9),
                               point_names=("P1", "P2"), samples=16, seed_q=q, payload=load,
-                              n_cycles=5, chunk=50, executor=executor)
+                              n_cycles=5, chunk=10, executor=executor)  # tasks of up to 7 chunks
         return json.dumps(sobol_json(r))
 
     assert run(None) == run(cluster) == run(ThreadExecutor(2))

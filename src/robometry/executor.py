@@ -14,11 +14,15 @@ same seed gives the same numbers on the serial backend and on any Dask cluster.
   the GIL), each chunk's kernels on its own thread.
 * :class:`DaskExecutor` — a ``distributed.Client`` of a running scheduler
   (``dask scheduler``; robometry only takes its address) or of a
-  ``distributed.LocalCluster`` of N single-threaded worker processes. At most
-  ``2 × workers`` chunks are in flight, so the caller's memory stays bounded by the
+  ``distributed.LocalCluster`` of N single-threaded worker processes. A Dask task
+  carries up to :data:`MAX_CHUNKS_PER_TASK` consecutive chunks (Dask's own cost per
+  task is paid once for them) and runs them one after the other; at most
+  ``2 × workers`` tasks are in flight, so the caller's memory stays bounded by the
   chunk size. Every worker imports and loads the kernels when the executor opens
   (:func:`warm_up`), so that start-up is paid there, not in the first chunks, and gets
-  back glibc's usual reuse of freed memory (:func:`reuse_freed_memory`).
+  back glibc's usual reuse of freed memory (:func:`reuse_freed_memory`). A local
+  cluster runs without Dask's statistical profiler and with slower health and memory
+  checks (:data:`LOCAL_DASK_CONFIG`).
 
 ``progress(done, total)`` is called after each chunk with the work done so far, in the
 units of the chunk ``sizes`` the caller gives (configurations, robots, samples).
@@ -34,6 +38,7 @@ import socket
 import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Sequence
+from itertools import islice
 from typing import Any, TypeVar
 
 from robometry.errors import InputError
@@ -148,9 +153,25 @@ def default_executor() -> Executor:
     return ThreadExecutor(threads) if threads > 1 else SerialExecutor()
 
 
-def _call(fn: Callable[[P], R], payload: P) -> R:
-    """``fn(payload)`` on a Dask worker (``fn`` arrives there once, scattered)."""
-    return fn(payload)
+MAX_CHUNKS_PER_TASK = 8
+"""Most chunks one Dask task carries. Each task costs Dask about 20 ms of CPU time
+(11 ms in the driver — client and a local scheduler —, 8 ms on the worker), 6–8 % of a
+0.25 s Sobol' chunk taken from the cores that run the chunks; 8 chunks a task cut that
+to 1 % (benchmarks/RESULTS-sobol.md)."""
+
+
+def chunks_per_task(remaining: int, workers: int) -> int:
+    """Chunks the next Dask task carries when ``remaining`` are still to hand out: at
+    most :data:`MAX_CHUNKS_PER_TASK`, and few enough that about 4 tasks per worker
+    remain, so the last tasks are single chunks and the workers finish within about a
+    chunk of each other."""
+    return max(1, min(MAX_CHUNKS_PER_TASK, remaining // (4 * workers)))
+
+
+def _call(fn: Callable[[P], R], payloads: list[P]) -> list[R]:
+    """``fn`` on each payload of a task, in order, on a Dask worker (``fn`` arrives there
+    once, scattered); one chunk's temporaries at a time."""
+    return [fn(payload) for payload in payloads]
 
 
 class DaskExecutor(Executor):
@@ -168,20 +189,23 @@ class DaskExecutor(Executor):
 
         total, done = sum(sizes), 0
         results: dict[int, R] = {}
-        index_of: dict[str, int] = {}
-        pending = iter(enumerate(payloads))
+        first_of: dict[str, int] = {}  # a task's first chunk
+        pending = iter(payloads)
         window = as_completed()
         # the function (with what it carries: the model, the plan) goes to every worker
         # once, not with each chunk: a worker unpickles it once and keeps its caches
         shared = self.client.scatter(fn, broadcast=True, hash=False)
+        handed_out = 0
 
         def submit() -> bool:
-            item = next(pending, None)
-            if item is None:
+            nonlocal handed_out
+            batch = list(islice(pending, chunks_per_task(len(sizes) - handed_out,
+                                                         self.workers)))
+            if not batch:
                 return False
-            i, payload = item
-            future = self.client.submit(_call, shared, payload, pure=False)
-            index_of[future.key] = i
+            future = self.client.submit(_call, shared, batch, pure=False)
+            first_of[future.key] = handed_out
+            handed_out += len(batch)
             window.add(future)
             return True
 
@@ -190,12 +214,13 @@ class DaskExecutor(Executor):
                 if not submit():
                     break
             for future in window:
-                i = index_of.pop(future.key)
-                results[i] = future.result()
+                first = first_of.pop(future.key)
+                for i, result in enumerate(future.result(), start=first):
+                    results[i] = result
+                    done += sizes[i]
+                    if progress is not None:
+                        progress(done, total)
                 future.release()
-                done += sizes[i]
-                if progress is not None:
-                    progress(done, total)
                 submit()
         finally:
             shared.release()
@@ -214,6 +239,21 @@ SINGLE_THREADED = {"ROBOMETRY_THREADS": "1", "NUMBA_NUM_THREADS": "1", "OMP_NUM_
                    "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """Environment of local workers: one thread each (one worker per core does the parallel
 work; threads inside a worker would compete with the other workers)."""
+
+
+LOCAL_DASK_CONFIG = {"distributed.worker.profile.enabled": False,
+                     "distributed.admin.tick.interval": "500ms",
+                     "distributed.worker.memory.monitor-interval": "1s",
+                     "distributed.admin.system-monitor.interval": "5s"}
+"""Dask settings of the LocalCluster that ``local:N`` starts, which shares the machine's
+cores with it. Dask's statistical profiler wakes each worker's event loop every 10 ms
+to walk the running chunk's stack (a worker spent 3.3 s of CPU time beside 12.2 s of
+chunks with it, 0.7 s without); the event-loop health tick every 20 ms, the memory
+monitor every 100 ms and the system monitor every 500 ms in the scheduler, the
+nannies and the workers took 0.19 s of CPU time per second of an idle 2-worker
+cluster, 0.025 s at these intervals (benchmarks/RESULTS-sobol.md). robometry reads no
+profile or dashboard; a running scheduler's workers (an address) keep their own
+settings."""
 
 
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
@@ -283,14 +323,16 @@ def open_executor(spec: str | None) -> Executor:
         raise InputError(f"--dask {spec!r}: a local cluster needs at least one worker, e.g. "
                          "local:2")
     try:
+        import dask
         from distributed import Client, LocalCluster
     except ImportError:
         raise InputError("--dask needs Dask's distributed scheduler, an optional extra: "
                          "pip install 'robometry[dask]'") from None
     if local is not None:
-        cluster = LocalCluster(n_workers=int(local.group(1)), threads_per_worker=1,
-                               processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR, env=dict(SINGLE_THREADED))
+        with dask.config.set(LOCAL_DASK_CONFIG):  # the scheduler, the nannies, their workers
+            cluster = LocalCluster(n_workers=int(local.group(1)), threads_per_worker=1,
+                                   processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR, env=dict(SINGLE_THREADED))
         client = Client(cluster)
         client.run(warm_up)
         return DaskExecutor(client, cluster, f"LocalCluster {spec}")
