@@ -12,11 +12,12 @@ Single-threaded numerics everywhere (workers too). The serial, ``local:2`` and
 2-thread (:class:`~robometry.executor.ThreadExecutor`, what ``ROBOMETRY_THREADS=2``
 selects) runs are interleaved at the same N, each JSON is checked identical to the
 serial one,
-and every run's stages are timed: the evaluation (from the progress calls) and the
+and every run's stages are timed: the evaluation (the executor's map) and the
 serial rest (sampling, the structural-zero test, the estimators at N/4, N/2, N with
 their bootstrap), which bounds the 2-worker time from below (Amdahl). The CPU time of
-the serial runs is recorded too: on a loaded machine it is closer to a quiet core's
-wall time than the wall time is.
+the serial and ``local:2`` runs is recorded too (of the driver and both workers for
+``local:2``: what Dask adds to the chunks' own work): on a loaded machine it is closer
+to a quiet core's wall time than the wall time is.
 
     python benchmarks/bench_sobol.py [--samples 4096] [--rounds 2]
         [--fleet-fraction 1] [--out benchmarks/RESULTS-sobol.md]
@@ -37,6 +38,7 @@ import platform  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
+from collections.abc import Callable, Iterable, Sequence  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -55,6 +57,10 @@ from robometry.analysis.sobol import (  # noqa: E402
 from robometry.executor import (  # noqa: E402
     DaskExecutor,
     Executor,
+    P,
+    Progress,
+    R,
+    SerialExecutor,
     ThreadExecutor,
     open_executor,
 )
@@ -84,30 +90,45 @@ def _worker_cpu_s(executor: Executor | None) -> float:
     """CPU time [s] (user + system) the local Dask workers' processes have used so far."""
     if not isinstance(executor, DaskExecutor):
         return 0.0
-    import psutil  # a dependency of distributed
+    import psutil  # type: ignore[import-untyped]  # a dependency of distributed
 
     times = [psutil.Process(pid).cpu_times()
              for pid in executor.client.run(os.getpid).values()]
-    return sum(t.user + t.system for t in times)
+    return float(sum(t.user + t.system for t in times))
+
+
+class _Timed(Executor):
+    """An executor that times its inner executor's maps (the evaluation of a run)."""
+
+    def __init__(self, inner: Executor) -> None:
+        self.inner, self.workers, self.seconds = inner, inner.workers, 0.0
+
+    def map(self, fn: Callable[[P], R], payloads: Iterable[P], sizes: Sequence[int],
+            progress: Progress | None = None) -> list[R]:
+        t0 = time.perf_counter()
+        out = self.inner.map(fn, payloads, sizes, progress)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+    def describe(self) -> str:
+        return self.inner.describe()
 
 
 def _sobol(setup: StudySetup, n: int, executor: Executor | None,
            tracker: TrackerNoise | None = None) -> Run:
-    """One Sobol' run; its evaluation from the progress calls (the first chunk's start
-    estimated as the first call minus one chunk's mean time), its CPU time that of
-    this process and of the workers."""
-    calls: list[float] = []
+    """One Sobol' run; its evaluation the time of the executor's map (payloads, Dask's
+    tasks and the results' return included), its CPU time that of this process and of
+    the workers."""
+    timed = _Timed(executor or SerialExecutor())
     w0 = _worker_cpu_s(executor)
     c0, t0 = time.process_time(), time.perf_counter()
     r = sobol_sensitivity(setup.model, setup.plan.poses, setup.errors, np.random.default_rng(1),
                           point_names=setup.plan.names, samples=n, seed_q=setup.plan.joints,
                           payload=setup.payload, n_cycles=30, tracker=tracker, chunk=CHUNK,
-                          executor=executor,
-                          progress=lambda done, total: calls.append(time.perf_counter()))
+                          executor=timed)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     cpu += _worker_cpu_s(executor) - w0
-    chunk = (calls[-1] - calls[0]) / max(len(calls) - 1, 1)
-    return Run(total, calls[-1] - calls[0] + chunk, cpu, json.dumps(sobol_json(r)))
+    return Run(total, timed.seconds, cpu, json.dumps(sobol_json(r)))
 
 
 def _chunk_memory(setup: StudySetup) -> float:
