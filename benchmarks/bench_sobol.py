@@ -265,6 +265,9 @@ def main() -> None:
         f"{best.rest_s:.1f} s; so two workers cannot beat {amdahl:.1f} s "
         f"(ratio {best.total_s / amdahl:.2f}). `local:2` runs, rest (driver) / evaluation: "
         + ", ".join(f"{r.rest_s:.1f} / {r.evaluation_s:.1f} s" for r in dask)
+        + ". Rounds, serial / `local:2` / 2 threads: "
+        + ", ".join(f"{s.total_s:.1f} / {d.total_s:.1f} / {t.total_s:.1f} s"
+                    for s, d, t in zip(serial, dask, threads, strict=True))
         + f". CPU time of `local:2` (driver and workers) over serial: {cpu_ratio:.2f}"
         " (Dask's own work; the steadier measure on a loaded machine)"
         f". LocalCluster start with the workers' warm-up {startup:.1f} s (not in the "
