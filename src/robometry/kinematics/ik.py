@@ -408,8 +408,8 @@ def _fold_partners(
                 continue
             sc = _k.CODE_CLIPPED + level
             rows = np.flatnonzero((start_code[:, a] == sc) & (start_code[:, b] == sc)
-                                  & (code[:, a] == _k.CODE_OK) & (code[:, b] == _k.CODE_OK)
-                                  & (starts[:, a] == starts[:, b]).all(axis=1))
+                                  & (code[:, a] == _k.CODE_OK) & (code[:, b] == _k.CODE_OK))
+            rows = rows[(starts[rows, a] == starts[rows, b]).all(axis=1)]  # the few clipped
             if rows.size == 0:
                 continue
             st = starts[rows, a]
