@@ -169,10 +169,9 @@ def joint_deflection(
     c = compliance(k)
     if c.ndim == 2:  # one row per variant: broadcast over the variant's own batch
         c = c.reshape(c.shape[0], *([1] * (tau.ndim - 2)), c.shape[1])
-    if np.broadcast_shapes(tau.shape, c.shape) == tau.shape:
-        tau *= c  # in place: the torques are a fresh array (a product saved on large batches)
-        return tau
-    deflection: FloatArray = c * tau
+    # in place where the shapes allow: the torques are a fresh array (saves a large one)
+    in_place = np.broadcast_shapes(tau.shape, c.shape) == tau.shape
+    deflection: FloatArray = np.multiply(c, tau, out=tau if in_place else None)
     return deflection
 
 
@@ -204,11 +203,8 @@ def deflected(
     for _ in range(iterations):
         step = joint_deflection(robot, q, payload, stiffness_nm_per_rad, gravity_m_s2,
                                 kinematic_vectors)
-        if np.broadcast_shapes(step.shape, q_command.shape) == step.shape:
-            step += q_command  # in place: the same sum without a fresh array
-        else:
-            step = step + q_command
-        q = step
+        in_place = np.broadcast_shapes(step.shape, q_command.shape) == step.shape
+        q = np.add(q_command, step, out=step if in_place else None)
     return q
 
 

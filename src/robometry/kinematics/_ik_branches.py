@@ -76,7 +76,9 @@ _FOLD_RESID = 1e-3  # [m] see complete()
 _KAPPA: weakref.WeakKeyDictionary[RobotModel, FloatArray] = weakref.WeakKeyDictionary()
 
 
-def _wrap(x: FloatArray) -> FloatArray:
+def wrap(x: FloatArray) -> FloatArray:
+    """Angle differences x [rad] wrapped into [−π, π) (the IK's one formula for it:
+    its comparisons and mirror starts depend on its rounding)."""
     return np.asarray(x - 2.0 * np.pi * np.floor(x / (2.0 * np.pi) + 0.5))
 
 
@@ -103,7 +105,7 @@ def det_signs(proj: RobotModel, solve: ProjectionSolver) -> FloatArray:
     parity = np.array([(-1.0) ** (((b >> 1) & 1) + (b & 1)) for b in range(8)])
     kappa = np.zeros(8)
     for shift in (0.3, -0.4, 0.5, -0.6, 0.7, -0.2, 0.9):
-        qg = _wrap(mid + shift * np.array([1.0, 0.7, -0.9, 1.3, 1.1, -0.8]))
+        qg = wrap(mid + shift * np.array([1.0, 0.7, -0.9, 1.3, 1.1, -0.8]))
         qb = solve(fk(proj, qg)[None])[0]
         fine = np.isfinite(qb).all(axis=1) & (kappa == 0.0)
         if fine.any():
@@ -130,7 +132,7 @@ def branch_of(
     solution of ``FK_projection(q)`` closest to q in joint space)."""
     kappa = det_signs(proj, solve)
     qc = solve(fk(proj, q))  # (M, 8, 6)
-    gap = np.abs(_wrap(qc - q[:, None, :])).max(axis=-1)
+    gap = np.abs(wrap(qc - q[:, None, :])).max(axis=-1)
     gap = np.where(np.isfinite(gap), gap, np.inf)
     cell = np.argmin(gap, axis=1)
     sign = np.sign(np.linalg.det(geometric_jacobian(model, q)))
@@ -139,7 +141,7 @@ def branch_of(
     if other.any():
         rows = np.flatnonzero(other)
         partners = cell[rows, None] ^ np.array(FOLD_MASKS)
-        pgap = np.linalg.norm(_wrap(qc[rows[:, None], partners] - q[rows, None, :]), axis=-1)
+        pgap = np.linalg.norm(wrap(qc[rows[:, None], partners] - q[rows, None, :]), axis=-1)
         pgap = np.where(np.isfinite(pgap), pgap, np.inf)
         across[rows] = partners[np.arange(rows.size), np.argmin(pgap, axis=1)]
     return cell, across
@@ -250,7 +252,7 @@ def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     for a in range(8):
         for b in range(a + 1, 8):
             both = rows[ok[rows, a] & ok[rows, b]]
-            same = np.abs(_wrap(q[both, a] - q[both, b])).max(axis=-1) < _SAME
+            same = np.abs(wrap(q[both, a] - q[both, b])).max(axis=-1) < _SAME
             dup[both[same], b] = True
     return dup
 
@@ -363,7 +365,7 @@ def _place(
     keep = conv & (codes == _k.CODE_OK)
     held = ok & ~dup
     held[dup.any(axis=1)] = False  # a pair's targets: every solution is re-placed
-    same = (np.abs(_wrap(q[rows] - qf[:, None, :])).max(axis=-1) < _SAME) & held[rows]
+    same = (np.abs(wrap(q[rows] - qf[:, None, :])).max(axis=-1) < _SAME) & held[rows]
     keep &= ~same.any(axis=1)
     pool_rows = np.concatenate([rows[keep], rows_d])
     if pool_rows.size == 0:
@@ -399,7 +401,7 @@ def _assign(
         order = sorted(mine, key=lambda i: (i < n_new, i))  # the shared solutions first
         for i in order:
             b = int(across[i])
-            if any(np.abs(_wrap(h - qp[i])).max() < _SAME for h in held):
+            if any(np.abs(wrap(h - qp[i])).max() < _SAME for h in held):
                 continue
             if slots_free[b] and b not in placed:
                 placed[b] = (qp[i], float(res[i]))
@@ -407,7 +409,7 @@ def _assign(
         for bp in pair:
             b = int(bp)
             if b not in placed and not dup[k, b] and not any(
-                    np.abs(_wrap(h - q[k, b])).max() < _SAME for h in held):
+                    np.abs(wrap(h - q[k, b])).max() < _SAME for h in held):
                 placed[b] = (q[k, b].copy(), float(resid[k, b]))  # back where it was
                 held.append(q[k, b])
         for bp in pair:
@@ -425,5 +427,5 @@ def _partner_of_dup(qk: FloatArray, okk: NDArray[np.bool_], dupk: NDArray[np.boo
     """The branches (8,) whose solution a duplicate branch of the same target shares."""
     out = np.zeros(8, dtype=bool)
     for b in np.flatnonzero(dupk):
-        out |= okk & (np.abs(_wrap(qk - qk[b])).max(axis=-1) < _SAME)
+        out |= okk & (np.abs(wrap(qk - qk[b])).max(axis=-1) < _SAME)
     return out

@@ -137,8 +137,9 @@ def packed(c: ChainConstants) -> PackedChain:
 
     def one(ends: FloatArray) -> FloatArray:
         o = np.zeros((n + 2, _kernels.ROW))
-        o[:n] = rows[0]
-        o[n:, :12] = ends[0]
+        if R:  # robot 0's; an empty batch of variants has none
+            o[:n] = rows[0]
+            o[n:, :12] = ends[0]
         return o
 
     return PackedChain(c, rows, tool, flange, (n,), one(tool), one(flange))

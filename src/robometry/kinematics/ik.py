@@ -383,10 +383,6 @@ def _solve_all(
 _FOLD_PAIRS = ((_k.CODE_SHOULDER, 6, 0), (_k.CODE_ELBOW, 2, 2), (_k.CODE_WRIST, 1, 4))
 
 
-def _wrap(x: FloatArray) -> FloatArray:
-    return np.asarray(x - 2.0 * np.pi * np.floor(x / (2.0 * np.pi) + 0.5))
-
-
 def _fold_partners(
     model: RobotModel, Tb: FloatArray, ref: FloatArray, q: FloatArray,
     code: NDArray[np.uint8], resid: FloatArray, starts: FloatArray,
@@ -413,10 +409,10 @@ def _fold_partners(
             if rows.size == 0:
                 continue
             st = starts[rows, a]
-            same = np.abs(_wrap(q[rows, a] - q[rows, b])).max(axis=1) < 1e-8
+            same = np.abs(_b.wrap(q[rows, a] - q[rows, b])).max(axis=1) < 1e-8
             if same.any():  # b from a's mirror image through the fold
                 r = rows[same]
-                mirror = st[same] - _wrap(q[r, a] - st[same])
+                mirror = st[same] - _b.wrap(q[r, a] - st[same])
                 qm, conv, _, res = dls_flat(model, np.ascontiguousarray(Tb[r]), mirror,
                                             _POLISH_TOL, _POLISH_TOL, _POLISH_ITER)
                 refs = ref[r] if ref.shape[0] > 1 else np.broadcast_to(ref, qm.shape)
@@ -424,15 +420,15 @@ def _fold_partners(
                                                            np.full(6, np.inf))
                 qf, codes = fold_into_limits(qm, refs, lo, hi)
                 new = conv & (codes == _k.CODE_OK) & (
-                    np.abs(_wrap(qf - q[r, a])).max(axis=1) >= 1e-8)
+                    np.abs(_b.wrap(qf - q[r, a])).max(axis=1) >= 1e-8)
                 q[r[new], b] = qf[new]
                 resid[r[new], b] = res[new, 0]
             # the sides: branch a's angle of the fold joint on its own side of the fold
             shs = 1.0 if (a >> 2) & 1 == 0 else -1.0
             side = {1: shs * sig[0], 2: (1.0 if (a >> 1) & 1 == 0 else -1.0) * shs * sig[1],
                     3: (1.0 if a & 1 == 0 else -1.0) * sig[2]}[level]
-            d_a = _wrap(q[rows, a, joint] - st[:, joint])
-            d_b = _wrap(q[rows, b, joint] - st[:, joint])
+            d_a = _b.wrap(q[rows, a, joint] - st[:, joint])
+            d_b = _b.wrap(q[rows, b, joint] - st[:, joint])
             swap = (d_a * side < 0.0) & (d_b * side > 0.0)
             r = rows[swap]
             q[r, a], q[r, b] = q[r, b], q[r, a].copy()

@@ -178,7 +178,7 @@ def variant_chain(model: RobotModel, vectors: ArrayLike) -> VariantChain:
     :func:`variant_positions`."""
     V = np.atleast_2d(np.asarray(vectors, dtype=np.float64))
     n = model.n_joints
-    which = differing_row(model, V) if len(V) else np.empty(0, dtype=np.int64)
+    which = differing_row(model, V)
     single = np.flatnonzero(which >= -1)
     w = np.minimum(which[single], n)  # "none" → the tool, which equals the nominal one
     rows, ends = np.empty((0, _kernels.ROW)), np.empty((0, 12))
