@@ -5,7 +5,9 @@ From the shell (issue 13), each a fresh process of the installed console script
 ``--rounds`` rounds (min and median): ``python -c "import robometry"`` and
 ``robometry --help`` (start-up; target ≤ 0.5 s each), ``robometry study --help``
 (what the study command imports, for the record) and ``robometry study`` warm (numba
-cache and ``.pyc`` files filled by a first run; target ≤ 3.5 s); then ``robometry
+cache and ``.pyc`` files filled by a first run; target ≤ 3.5 s), as it runs (its figures
+drawn in a helper process, see ``robometry.report.drawing``) and with
+``ROBOMETRY_THREADS=1`` (all in one process); then ``robometry
 study`` cold, ``NUMBA_CACHE_DIR`` pointing to an empty folder so that every kernel
 compiles (target ≤ 8 s; the ``.pyc`` files stay, as a fresh venv has them from pip;
 the command compiles half of the kernels in a child process, see
@@ -160,7 +162,9 @@ def shell_timings(rounds: int, tmp: Path, baseline: Path | None
         versions["baseline"] = (baseline_script(baseline),
                                 shell_env(PYTHONPATH=str(baseline.resolve() / "src")))
     routes = {"import": None, "help": ["--help"], "study-help": ["study", "--help"],
-              "warm": ["study", "--out", str(tmp / "study")]}
+              "warm": ["study", "--out", str(tmp / "study")],
+              "warm-1": ["study", "--out", str(tmp / "study")]}
+    one_core = {"warm-1": {"ROBOMETRY_THREADS": "1"}}  # no figure helper process
 
     def command(version: str, route: str) -> list[str]:
         args = routes[route]
@@ -173,7 +177,8 @@ def shell_timings(rounds: int, tmp: Path, baseline: Path | None
     for _ in range(rounds):
         for route in routes:
             for version, (_, env) in versions.items():
-                out[version][route].append(shell_seconds(command(version, route), env))
+                out[version][route].append(shell_seconds(command(version, route),
+                                                         {**env, **one_core.get(route, {})}))
     for version, (script, env) in versions.items():
         cache = tmp / f"empty-numba-cache-{version}"
         out[version]["cold"].append(shell_seconds(
@@ -239,8 +244,9 @@ def main() -> None:
         f"{load[2]:.1f} (1/5/15 min) at the end: shared and loaded, times are inflated and "
         "noisy",
         f"- **versions**: Python {platform.python_version()}",
-        "- **threads**: 1 (NUMBA/OMP/OPENBLAS/MKL_NUM_THREADS=1; ROBOMETRY_THREADS=1 except "
-        "where a row says otherwise)",
+        "- **threads**: 1 (NUMBA/OMP/OPENBLAS/MKL_NUM_THREADS=1; ROBOMETRY_THREADS=1 in "
+        "process, unset from the shell, except where a row says otherwise: unset, the study "
+        "command draws its figures in one helper process on a machine with two cores or more)",
         f"- **command**: `python benchmarks/bench_study.py --configs {args.configs} "
         f"--rounds {args.rounds}{' --kernels' if args.kernels else ''}"
         f"{f' --baseline {args.baseline}' if args.baseline else ''}` (with the Python "
@@ -258,7 +264,10 @@ def main() -> None:
         row(f"`robometry --help` from the shell (start-up), {n} runs", sh["help"], 0.5),
         row(f"`robometry study --help` from the shell (the study command's imports), {n} runs",
             sh["study-help"], None),
-        row(f"`robometry study` warm from the shell, {n} runs", sh["warm"], 3.5),
+        row(f"`robometry study` warm from the shell (figures drawn in a helper process), "
+            f"{n} runs", sh["warm"], 3.5),
+        row(f"`robometry study` warm from the shell, `ROBOMETRY_THREADS=1` (one process), "
+            f"{n} runs", sh["warm-1"], None),
         row("`robometry study` cold (empty NUMBA_CACHE_DIR), 1 run", sh["cold"], 8.0),
         f"| default study (`robometry study`: sensitivity, Monte Carlo 1000 robots, 2000-config "
         f"maps, design, validation, HTML report), in process | {study['seconds']:.2f} | — | < 15 | "

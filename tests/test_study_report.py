@@ -228,6 +228,8 @@ def test_report_figures_keep_keys_off_the_data() -> None:
 
     rng = np.random.default_rng(0)
     for fig in (figures.histogram({"a": rng.normal(size=50)}, "x", "t", 0.5, "ref"),
+                figures.histogram({"arc vs ISO, per drawn robot": rng.normal(size=50)}, "x",
+                                  "t", 0.5, "paper: +37.4 % (one real abb-irb1410)"),
                 figures.ecdf_figure({f"P{i}": rng.normal(size=30) for i in range(5)}, "x",
                                     "t")):
         fig.canvas.draw()

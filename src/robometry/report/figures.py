@@ -7,10 +7,11 @@ callers that draw with pyplot themselves (``calibrate --figure``)."""
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -22,11 +23,15 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
 from robometry.files import atomic_output
-from robometry.iso9283.geometry import Cube
-from robometry.iso9283.plan import TestPlan
-from robometry.robot.model import RobotModel
 from robometry.spatial import MM
 
+if TYPE_CHECKING:  # the drawing needs none of them (a helper process draws without them)
+    from robometry.iso9283.geometry import Cube
+    from robometry.iso9283.plan import TestPlan
+    from robometry.robot.model import RobotModel
+
+KEY_CHARS = 18
+"""Characters per line of a key beside a plot (8 pt text in 1.6 in, its mark beside it)."""
 _EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
           (0, 4), (1, 5), (2, 6), (3, 7)]
 
@@ -76,14 +81,22 @@ def plan_figure(model: RobotModel, plan: TestPlan, cube: Cube | None = None,
     the limits), the test cube and plane, the plan's points and the arm at the first
     point; ``extra`` point sets (plan, label) are drawn beside them, each in its own
     colour and marker. Fixed layout (no tight bounding box: it redraws the figure)."""
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(model.q_min, model.q_max, (n_cloud, model.n_joints))
-    cloud = model.fk(q)[:, :3, 3] / MM
+    from robometry.report.views import plan_view
+
+    return draw_plan(model.name, *plan_view(model, plan, seed, n_cloud), plan, cube,
+                     plane_corners_m, extra)
+
+
+def draw_plan(robot_name: str, cloud_mm: np.ndarray, arm_mm: np.ndarray, plan: TestPlan,
+              cube: Cube | None = None, plane_corners_m: np.ndarray | None = None,
+              extra: Sequence[tuple[TestPlan, str]] = ()) -> Figure:
+    """:func:`plan_figure` from its computed view (:func:`plan_view`): draws without
+    the robot model (so that a process without the kinematics kernels can draw it)."""
     fig = new_figure((9, 5.6))
     ax: Any = fig.add_axes((0.0, 0.0, 0.7, 0.94), projection="3d")  # mplot3d: untyped
     # dots without outline (the size of outlined s=2 dots) and without depth shading:
     # half the drawing, and the faint cloud stays visible behind the points
-    ax.scatter(*cloud.T, s=_solid_dot(2.0), linewidths=0, depthshade=False, alpha=0.12,
+    ax.scatter(*cloud_mm.T, s=_solid_dot(2.0), linewidths=0, depthshade=False, alpha=0.12,
                color="tab:gray", label="reachable (random q)")
     if cube is not None:
         c = cube.corners_m / MM
@@ -101,14 +114,12 @@ def plan_figure(model: RobotModel, plan: TestPlan, cube: Cube | None = None,
                    label=f"{min(tp.names)}–{max(tp.names)}: {label}" if extra else label)
         for name, p in zip(tp.names, pts, strict=True):
             ax.text(*p, f" {name}", fontsize=8, color=color)
-    arm = model.link_frames(plan.joints[0])[:, :3, 3] / MM
-    tip = plan.poses[0, :3, 3] / MM
-    ax.plot(*np.vstack([arm, tip]).T, "-o", color="k", lw=2, ms=3,
+    ax.plot(*arm_mm.T, "-o", color="k", lw=2, ms=3,
             label=f"arm at {plan.names[0]} ({plan.branch})")
-    _label_3d(ax)
-    fig.suptitle(f"{model.name}: test points in the workspace (base frame)", fontsize=10,
+    _label_3d(ax, ticks=6)
+    fig.suptitle(f"{robot_name}: test points in the workspace (base frame)", fontsize=10,
                  x=0.35, y=0.985)
-    lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+    lo, hi = cloud_mm.min(axis=0), cloud_mm.max(axis=0)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
@@ -117,7 +128,10 @@ def plan_figure(model: RobotModel, plan: TestPlan, cube: Cube | None = None,
     return fig
 
 
-def _label_3d(ax: Any) -> None:  # an mplot3d Axes3D (untyped)
+def _label_3d(ax: Any, ticks: int) -> None:  # an mplot3d Axes3D (untyped)
+    # at most about ``ticks`` intervals per axis: matplotlib's default of up to 11 ticks
+    # crowds a small 3-D panel, and each tick is a line and a text drawn one by one
+    ax.locator_params(nbins=ticks)
     ax.set_xlabel("x [mm]", fontsize=8, labelpad=6)
     ax.set_ylabel("y [mm]", fontsize=8, labelpad=6)
     ax.set_zlabel("z [mm]", fontsize=8, labelpad=10)
@@ -191,7 +205,7 @@ def ecdf_figure(samples: dict[str, np.ndarray], xlabel: str, title: str) -> Figu
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
     ax.set_title(title, fontsize=10)
-    fig.legend(loc="upper left", bbox_to_anchor=(0.8, 0.9), fontsize=8)
+    _key_right(fig, ax)
     return fig
 
 
@@ -199,6 +213,14 @@ def _with_key_right() -> tuple[Figure, Any]:
     """An 8 × 3.6 in figure, fixed layout, the right fifth kept for the key."""
     fig = new_figure((8, 3.6))
     return fig, fig.add_axes((0.08, 0.15, 0.7, 0.75))
+
+
+def _key_right(fig: Figure, ax: Any) -> None:
+    """The key of ``ax`` in the right fifth of a :func:`_with_key_right` figure, long
+    labels wrapped to its width (1.6 in) instead of running off the figure."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, [textwrap.fill(t, KEY_CHARS) for t in labels], loc="upper left",
+               bbox_to_anchor=(0.8, 0.9), fontsize=8)
 
 
 def histogram(samples: dict[str, np.ndarray], xlabel: str, title: str,
@@ -213,7 +235,7 @@ def histogram(samples: dict[str, np.ndarray], xlabel: str, title: str,
     ax.set_xlabel(xlabel)
     ax.set_ylabel("robots")
     ax.set_title(title, fontsize=10)
-    fig.legend(loc="upper left", bbox_to_anchor=(0.8, 0.9), fontsize=8)
+    _key_right(fig, ax)
     return fig
 
 
@@ -233,7 +255,7 @@ def workspace_maps_figure(positions_m: np.ndarray, values_mm: dict[str, np.ndarr
         sc = ax.scatter(*p.T, c=values_mm[name], s=_solid_dot(4.0), linewidths=0,
                         depthshade=False, cmap="viridis")
         ax.set_title(f"AP_P sensitivity to {name}", fontsize=10)
-        _label_3d(ax)
+        _label_3d(ax, ticks=4)
         ax.set_box_aspect(None, zoom=0.8)
         fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.12, label="mm")
     return fig

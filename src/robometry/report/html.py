@@ -18,8 +18,11 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
+from types import SimpleNamespace
+from typing import cast
 
 import jinja2
 import numpy as np
@@ -32,7 +35,7 @@ from robometry.analysis.sobol import SobolResult, sobol_json, sobol_rows
 from robometry.analysis.workspace import map_patterns
 from robometry.files import check_output_folder, output_folder
 from robometry.output.common import rows_csv
-from robometry.report import figures
+from robometry.report.drawing import FigureDrawer, FigureJob
 from robometry.report.tables import ReportTable, build_tables, plans_with_labels
 from robometry.report.verdict import (
     CHARACTERISTICS,
@@ -43,6 +46,7 @@ from robometry.report.verdict import (
     sensitivity_summary,
     verdict,
 )
+from robometry.report.views import plan_view
 from robometry.spatial import DEG, MM
 from robometry.study.pipeline import StudyResult
 
@@ -180,44 +184,95 @@ def check_report_folder(out_dir: str | Path) -> Path:
     return check_output_folder(out_dir, "--out", REPORT_KIND)
 
 
-def _figures(r: StudyResult) -> dict[str, str | None]:
-    cfg = r.setup.config
-    thr = cfg.sensitivity.threshold_mm
-    s, w = r.sensitivity, r.workspace
+def _plan_job(r: StudyResult) -> FigureJob:
+    c = r.setup.cube
+    return ("draw_plan", (r.setup.model.name,
+                          *plan_view(r.setup.model, r.setup.plan, n_cloud=2000),
+                          r.setup.plan, c,
+                          None if c is None else c.plane_corners_m(r.setup.config.plan.plane)),
+            {"extra": plans_with_labels(r)[1:]})
+
+
+def _kinematic_job(r: StudyResult) -> FigureJob:
+    s = r.sensitivity
+    return ("sensitivity_heatmap", (
+        s.positioning_accuracy / MM, s.points, s.parameters,
+        r.setup.config.sensitivity.threshold_mm,
+        "Positioning accuracy AP_P vs kinematic errors [mm]",
+        tuple(p for p in s.no_error_given if p in s.parameters)), {})
+
+
+def _maps_job(r: StudyResult) -> FigureJob | None:
+    w = r.workspace
     show = [n for n in ("theta1", "theta2", "k2", "k3") if n in w.parameters and
             np.all(np.isfinite(w.sensitivity[:, w.parameters.index(n)]))]
-    noeval = tuple(p for p in s.no_error_given if p in s.parameters)
+    return None if not show else ("workspace_maps_figure", (
+        w.positions[:FIGURE_POINTS],
+        {n: w.sensitivity[:FIGURE_POINTS, w.parameters.index(n)] / MM for n in show}), {})
+
+
+def _montecarlo_job(r: StudyResult) -> FigureJob | None:
+    mc = r.monte_carlo
+    return None if mc is None else ("ecdf_figure", (
+        {p: mc.AP_P[:, i] / MM for i, p in enumerate(mc.points)}, "AP_P [mm]",
+        "AP_P of each test point over the virtual robots (distribution functions)"), {})
+
+
+def _validation_job(r: StudyResult) -> FigureJob | None:
+    if r.validation is None:
+        return None
     ref = paper_reference(r)
-    extra = [(p, label) for p, label in plans_with_labels(r)[1:]]
-    return {
-        "plan": figures.figure_png_base64(figures.plan_figure(
-            r.setup.model, r.setup.plan, r.setup.cube,
-            None if r.setup.cube is None else r.setup.cube.plane_corners_m(cfg.plan.plane),
-            extra=extra, n_cloud=2000)),
-        "kinematic": figures.figure_png_base64(figures.sensitivity_heatmap(
-            s.positioning_accuracy / MM, s.points, s.parameters, thr,
-            "Positioning accuracy AP_P vs kinematic errors [mm]", noeval)),
-        "maps": None if not show else figures.figure_png_base64(figures.workspace_maps_figure(
-            w.positions[:FIGURE_POINTS],
-            {n: w.sensitivity[:FIGURE_POINTS, w.parameters.index(n)] / MM for n in show})),
-        "montecarlo": None if r.monte_carlo is None else figures.figure_png_base64(
-            figures.ecdf_figure({p: r.monte_carlo.AP_P[:, i] / MM
-                                 for i, p in enumerate(r.monte_carlo.points)},
-                                "AP_P [mm]", "AP_P of each test point over the virtual robots "
-                                "(distribution functions)")),
-        "validation": None if r.validation is None else figures.figure_png_base64(
-            figures.histogram(
-                {"arc vs ISO, per drawn robot": r.validation.increase_percent},
-                "increase of the mean AP_P [%]", "How much larger the arc's mean AP_P is, "
-                "robot by robot",
-                None if ref is None else float(ref["increase_percent"]),  # type: ignore[arg-type]
-                "" if ref is None else f"paper: {float(ref['increase_percent']):+.1f} % "  # type: ignore[arg-type]
-                f"(one real {r.setup.model.name})")),
-        "sobol": None if r.sobol is None else figures.figure_png_base64(figures.sobol_heatmap(
-            r.sobol.ST, r.sobol.S1, r.sobol.structural, r.sobol.constant,
-            [x.name for x in r.sobol.inputs], SOBOL_OUTPUTS, r.sobol.points,
-            f"Total Sobol' indices ST (colour) and first-order S1 (dots), N = {r.sobol.N}")),
-    }
+    return ("histogram", (
+        {"arc vs ISO, per drawn robot": r.validation.increase_percent},
+        "increase of the mean AP_P [%]", "How much larger the arc's mean AP_P is, "
+        "robot by robot",
+        None if ref is None else float(ref["increase_percent"]),  # type: ignore[arg-type]
+        "" if ref is None else f"paper: {float(ref['increase_percent']):+.1f} % "  # type: ignore[arg-type]
+        f"(one real {r.setup.model.name})"), {})
+
+
+def _sobol_job(r: StudyResult) -> FigureJob | None:
+    so = r.sobol
+    return None if so is None else ("sobol_heatmap", (
+        so.ST, so.S1, so.structural, so.constant, [x.name for x in so.inputs],
+        SOBOL_OUTPUTS, so.points,
+        f"Total Sobol' indices ST (colour) and first-order S1 (dots), N = {so.N}"), {})
+
+
+_FIGURES: dict[str, tuple[tuple[str, ...], Callable[[StudyResult], FigureJob | None]]] = {
+    "plan": (("setup", "arc", "designed", "d_optimal"), _plan_job),
+    "kinematic": (("setup", "sensitivity"), _kinematic_job),
+    "maps": (("workspace",), _maps_job),
+    "montecarlo": (("monte_carlo",), _montecarlo_job),
+    "validation": (("setup", "validation", "validation_load_kg"), _validation_job),
+    "sobol": (("sobol",), _sobol_job),
+}
+"""The report's figures by the page's names: the :class:`StudyResult` fields each
+shows (all it reads), and the function making its job."""
+
+
+def figure_jobs(r: StudyResult) -> dict[str, FigureJob | None]:
+    """The report's figures as jobs for :mod:`robometry.report.drawing`, by the page's
+    names; None where the study has nothing to show."""
+    return {name: make(r) for name, (_, make) in _FIGURES.items()}
+
+
+class FigureFeed:
+    """Hands each report figure to ``drawer`` as soon as a running study has made the
+    fields it shows: pass it as :func:`~robometry.study.pipeline.run_study`'s ``done``;
+    :func:`write_report` with the same drawer then draws only the others."""
+
+    def __init__(self, drawer: FigureDrawer) -> None:
+        self._drawer = drawer
+        self._fields: dict[str, object] = {}
+
+    def __call__(self, step: str, fields: Mapping[str, object]) -> None:
+        self._fields.update(fields)
+        for name, (needs, make) in _FIGURES.items():
+            if name not in self._drawer and all(f in self._fields for f in needs):
+                # a stand-in for the result: the function reads only the fields it needs
+                job = make(cast(StudyResult, SimpleNamespace(**self._fields)))
+                self._drawer.submit(name, job)
 
 
 def _notes(r: StudyResult) -> dict[str, str]:
@@ -325,12 +380,18 @@ def sobol_notes(r: SobolResult) -> dict[str, str]:
     return {"sobol": how, "sobol_interactions": inter}
 
 
-def write_report(r: StudyResult, out_dir: str | Path) -> Path:
+def write_report(r: StudyResult, out_dir: str | Path, drawer: FigureDrawer | None = None
+                 ) -> Path:
     """Write index.html, plotly.min.js, tables/*.csv and study.json into ``out_dir``: a
-    new folder, or an earlier report, which is replaced whole; anything else is refused."""
+    new folder, or an earlier report, which is replaced whole; anything else is refused.
+    The figures are drawn by ``drawer`` (say, in its helper process), else here."""
     import plotly.offline
 
     target = check_report_folder(out_dir)
+    drawer = drawer if drawer is not None else FigureDrawer()
+    for name, (_, make) in _FIGURES.items():  # first: a helper draws them meanwhile
+        if name not in drawer:
+            drawer.submit(name, make(r))
     cfg = r.setup.config
     v = verdict(r)
     tables = build_tables(r, v)
@@ -344,22 +405,21 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(resources.files("robometry.report") / "templates")),
         autoescape=jinja2.select_autoescape(["html", "j2"]))
-    page = env.get_template("index.html.j2").render(
-        robot=r.setup.model.name, description=r.setup.model.description, seed=cfg.seed,
-        version=__version__, threshold_mm=cfg.sensitivity.threshold_mm,
-        orientation_threshold_mrad=cfg.sensitivity.orientation_threshold_mrad,
-        statements=v.statements, tables={k: t.html() for k, t in tables.items()},
-        figures=_figures(r), notes=_notes(r),
-        first_order_agreement="not computed (no error given)" if not np.isfinite(agreement)
-        else f"{agreement / MM:.1e} mm",
-        repetitions=cfg.sensitivity.repetitions, cycles=cfg.sensitivity.cycles,
-        oat_note=sensitivity_summary(r),
-        load=f"{r.setup.payload.mass_kg:g} kg at "
-             f"{np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm in the flange frame",
-        map_spec=_script_json(map_spec(r)), plotly_mb=f"{len(plotly_js) / 1e6:.1f}",
-        files=files, sobol=r.sobol is not None)
+    page = {"robot": r.setup.model.name, "description": r.setup.model.description,
+            "seed": cfg.seed, "version": __version__,
+            "threshold_mm": cfg.sensitivity.threshold_mm,
+            "orientation_threshold_mrad": cfg.sensitivity.orientation_threshold_mrad,
+            "statements": v.statements, "tables": {k: t.html() for k, t in tables.items()},
+            "notes": _notes(r),
+            "first_order_agreement": "not computed (no error given)"
+            if not np.isfinite(agreement) else f"{agreement / MM:.1e} mm",
+            "repetitions": cfg.sensitivity.repetitions, "cycles": cfg.sensitivity.cycles,
+            "oat_note": sensitivity_summary(r),
+            "load": f"{r.setup.payload.mass_kg:g} kg at "
+                    f"{np.round(r.setup.payload.cg_m / MM, 1).tolist()} mm in the flange frame",
+            "map_spec": _script_json(map_spec(r)), "plotly_mb": f"{len(plotly_js) / 1e6:.1f}",
+            "files": files, "sobol": r.sobol is not None}
     with output_folder(target, "--out", REPORT_KIND) as folder:
-        folder.write_text("index.html", page)
         folder.write_text(PLOTLY_FILE, plotly_js)
         folder.write_text("study.json", json.dumps(study_json(r, v), indent=1,
                                                    allow_nan=False) + "\n")
@@ -369,6 +429,9 @@ def write_report(r: StudyResult, out_dir: str | Path) -> Path:
         if r.sobol is not None:
             _write_rows_csv(sobol_rows(r.sobol), folder.path("tables/sobol.csv"))
         write_map_csv(r, folder.path("tables/workspace_map.csv"))
+        # last: the figures, drawn meanwhile by a helper, are what the page waits for
+        folder.write_text("index.html", env.get_template("index.html.j2").render(
+            figures=drawer.results(), **page))
     return target / "index.html"
 
 

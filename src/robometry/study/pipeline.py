@@ -9,7 +9,7 @@ every step draws from its own generator spawned from the seed.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,8 +42,9 @@ from robometry.study.setup import StudySetup, setup_study, tracker_of
 
 STEPS = ("plan", "sensitivity", "monte carlo", "workspace map", "design", "validation",
          "global sensitivity")
-"""The study's steps in order; each draws from its own generator spawned from the seed
-(a step added at the end leaves the others' numbers as they were)."""
+"""The study's steps; each draws from its own generator spawned from the seed in this
+order (a step added at the end leaves the others' numbers as they were). They run in
+this order but for the workspace map, which runs right after the plan."""
 PAPER_VALIDATION_LOAD_KG = 4.23
 """Test load of the paper's arc experiment (Sec. 5.4), on a 5 kg robot."""
 
@@ -88,14 +89,21 @@ def study_parameters(errors: ErrorModel) -> tuple[str, ...]:
 
 
 def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *,
-              executor: Executor | None = None) -> StudyResult:
+              executor: Executor | None = None,
+              done: Callable[[str, Mapping[str, object]], None] | None = None) -> StudyResult:
     """Run every step of the study configured by ``cfg``; the chunked sweeps (Monte
     Carlo, maps, design, validation, global sensitivity) run on ``executor`` (default:
     serial, or threads by ``ROBOMETRY_THREADS``). The Sobol' step runs only when
-    ``global_sensitivity.samples`` > 0."""
+    ``global_sensitivity.samples`` > 0. ``done(step, fields)`` is called after each
+    step with the :class:`StudyResult` fields it made, by name (for a caller that
+    starts on them before the study ends, such as drawing the report's figures)."""
     def step(name: str) -> None:
         if progress is not None:
             progress(name)
+
+    def made(name: str, **fields: object) -> None:
+        if done is not None:
+            done(name, fields)
 
     seeds = np.random.SeedSequence(cfg.seed).spawn(len(STEPS))
     rng = {name: np.random.default_rng(s) for name, s in zip(STEPS, seeds, strict=True)}
@@ -109,11 +117,21 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
     arc = plan_arc(model, setup.cube) if setup.cube is not None else plan_arc(
         model, _cube_around(plan))
 
-    step("sensitivity")
+    made("plan", setup=setup, arc=arc)
+    # the map before the one-at-a-time tests: its figure, the largest, is drawn while
+    # they run (steps need not run in the order of STEPS: each has its own generator)
+    step("workspace map")
     params = study_parameters(errors)
+    wmap = workspace_map(model, errors, rng["workspace map"], n_configs=cfg.study.map_configs,
+                         payload=load, executor=executor, parameters=params)
+    patterns = map_patterns(wmap, model)
+    made("workspace map", workspace=wmap, patterns=patterns)
+
+    step("sensitivity")
     sens = sensitivity(model, plan.poses, errors, rng["sensitivity"], point_names=plan.names,
                        seed_q=plan.joints, payload=load, n_cycles=s.cycles,
                        repetitions=s.repetitions, tracker=tracker, parameters=params)
+    made("sensitivity", sensitivity=sens)
 
     step("monte carlo")
     mc = None
@@ -122,11 +140,7 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
                                   point_names=plan.names, seed_q=plan.joints, payload=load,
                                   n_robots=s.combined_robots, n_cycles=s.cycles,
                                   threshold_m=threshold, executor=executor)
-
-    step("workspace map")
-    wmap = workspace_map(model, errors, rng["workspace map"], n_configs=cfg.study.map_configs,
-                         payload=load, executor=executor, parameters=params)
-    patterns = map_patterns(wmap, model)
+    made("monte carlo", monte_carlo=mc)
 
     step("design")
     design = greedy_detectability(wmap, cfg.study.design_points, threshold)
@@ -168,6 +182,9 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
     comparison = compare_point_sets(set_names, mats, all_params, threshold,
                                     beyond_choice(wmap, threshold))
 
+    made("design", designed=designed, d_optimal=d_optimal, design=design, d_design=d_design,
+         comparison=comparison)
+
     step("validation")
     validation = None
     vload_kg = validation_load_kg(cfg, load)
@@ -178,6 +195,7 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
                                   arc_names=arc.names, arc_q=arc.joints, payload=vload,
                                   n_robots=cfg.study.validation_robots, n_cycles=s.cycles,
                                   executor=executor)
+    made("validation", validation=validation, validation_load_kg=vload_kg)
     step("global sensitivity")
     sobol = None
     if cfg.global_sensitivity.samples:
@@ -186,6 +204,7 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
                                   samples=cfg.global_sensitivity.samples, seed_q=plan.joints,
                                   payload=load, n_cycles=s.cycles, tracker=tracker,
                                   executor=executor)
+    made("global sensitivity", sobol=sobol)
     return StudyResult(setup, arc, designed, d_optimal, sens, mc, wmap, patterns, design,
                        d_design, comparison, validation, vload_kg, sobol)
 

@@ -1,0 +1,146 @@
+"""The report's figures drawn in a helper process: the same PNGs as drawn here, every
+figure delivered when the helper fails, dies or is not wanted, the study's partial
+results handed over as each step ends, and the CLI's report identical to the API's."""
+
+from __future__ import annotations
+
+import base64
+import filecmp
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robometry.report import drawing
+from robometry.report.drawing import FigureDrawer, FigureJob, draw
+from robometry.report.html import FigureFeed, write_report
+from robometry.study.config import SensitivityConfig, StudySteps, load_config
+from robometry.study.pipeline import StudyResult, paper_config, run_study
+
+RNG = np.random.default_rng(3)
+JOBS: dict[str, FigureJob] = {
+    "ecdf": ("ecdf_figure", ({f"P{i}": RNG.normal(size=40) for i in range(5)}, "AP_P [mm]",
+                             "t"), {}),
+    "hist": ("histogram", ({"arc vs ISO": RNG.normal(size=60)}, "x", "t", 0.3,
+                           "paper: +37.4 % (one real abb-irb1410)"), {}),
+}
+
+
+def test_a_helper_draws_the_same_png_as_this_process() -> None:
+    with FigureDrawer(helpers=1) as drawer:
+        assert drawer.helpers_running == 1
+        for key, job in JOBS.items():
+            drawer.submit(key, job)
+        drawer.submit("none", None)
+        got = drawer.results()
+    assert got["none"] is None
+    for key, job in JOBS.items():
+        png = got[key]
+        assert png is not None and base64.b64decode(png).startswith(b"\x89PNG")
+        assert png == draw(job), key
+
+
+def test_figures_a_dead_helper_owed_are_drawn_here() -> None:
+    with FigureDrawer(helpers=1) as drawer:
+        drawer._helpers[0].proc.kill()  # dies before or while it draws
+        for key, job in JOBS.items():
+            drawer.submit(key, job)
+        got = drawer.results()
+    assert got == {key: draw(job) for key, job in JOBS.items()}
+
+
+def test_a_figure_that_fails_in_the_helper_fails_here_with_its_own_error() -> None:
+    bad: FigureJob = ("ecdf_figure", ({"P1": np.zeros(3)},), {})  # xlabel, title missing
+    with FigureDrawer(helpers=1) as drawer:
+        drawer.submit("bad", bad)
+        drawer.submit("ecdf", JOBS["ecdf"])
+        with pytest.raises(TypeError, match="xlabel"):
+            drawer.results()
+
+
+def test_the_helper_is_gone_when_the_drawer_closes() -> None:
+    with FigureDrawer(helpers=1) as drawer:
+        proc = drawer._helpers[0].proc
+        assert proc.poll() is None
+    assert proc.poll() is not None
+
+
+def test_no_helper_on_one_core_or_when_asked_for_one_thread(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("robometry.kinematics._threads.available_cores", lambda: 4)
+    monkeypatch.setenv("ROBOMETRY_THREADS", "1")
+    assert drawing.helpers_wanted() == 0
+    monkeypatch.delenv("ROBOMETRY_THREADS")
+    assert drawing.helpers_wanted() == drawing.HELPERS
+    monkeypatch.setattr("robometry.kinematics._threads.available_cores", lambda: 1)
+    assert drawing.helpers_wanted() == 0
+    with FigureDrawer() as drawer:  # no helper: drawn here, on request
+        drawer.submit("ecdf", JOBS["ecdf"])
+        assert drawer.helpers_running == 0
+        assert drawer.results() == {"ecdf": draw(JOBS["ecdf"])}
+
+
+TINY = paper_config().model_copy(update={
+    "sensitivity": SensitivityConfig(cycles=5, repetitions=10, combined_robots=10),
+    "study": StudySteps(map_configs=60, design_points=3, validation_robots=5)})
+
+
+@pytest.fixture(scope="module")
+def handed_over() -> tuple[StudyResult, list[tuple[str, dict[str, object]]]]:
+    steps: list[tuple[str, dict[str, object]]] = []
+    result = run_study(TINY, done=lambda step, fields: steps.append((step, dict(fields))))
+    return result, steps
+
+
+def test_each_step_hands_over_the_result_fields_it_made(
+        handed_over: tuple[StudyResult, list[tuple[str, dict[str, object]]]]) -> None:
+    result, steps = handed_over
+    seen: dict[str, object] = {}
+    for _, fields in steps:
+        assert not set(fields) & set(seen)  # each field once
+        seen.update(fields)
+    assert set(seen) == set(StudyResult.__dataclass_fields__)
+    for name, value in seen.items():
+        assert value is getattr(result, name), name
+
+
+def test_a_feed_submits_every_figure_while_the_study_runs(
+        handed_over: tuple[StudyResult, list[tuple[str, dict[str, object]]]],
+        tmp_path: Path) -> None:
+    result, steps = handed_over
+    drawer = FigureDrawer()
+    feed = FigureFeed(drawer)
+    for step, fields in steps[:-2]:  # before validation: its histogram not yet
+        feed(step, fields)
+    assert "maps" in drawer and "plan" in drawer and "validation" not in drawer
+    for step, fields in steps[-2:]:
+        feed(step, fields)
+    fed = write_report(result, tmp_path / "fed", drawer)
+    plain = write_report(result, tmp_path / "plain")
+    assert fed.read_bytes() == plain.read_bytes()
+
+
+def test_the_cli_report_equals_the_api_report(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from robometry.cli import main
+
+    monkeypatch.setattr(drawing, "helpers_wanted", lambda: 1)  # a helper on any machine
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[sensitivity]\ncycles = 5\nrepetitions = 10\ncombined_robots = 10\n"
+                   "[study]\nmap_configs = 60\ndesign_points = 3\nvalidation_robots = 5\n")
+    monkeypatch.setattr("sys.argv", ["robometry", "study", "--config", str(cfg),
+                                     "--out", str(tmp_path / "cli")])
+    with pytest.raises(SystemExit) as exc:
+        main()
+    assert exc.value.code in (0, None), capsys.readouterr().err
+    write_report(run_study(load_config(cfg)), tmp_path / "api")
+    cmp = filecmp.dircmp(tmp_path / "cli", tmp_path / "api")
+    assert not cmp.diff_files and not cmp.left_only and not cmp.right_only
+    assert not cmp.subdirs["tables"].diff_files
+
+
+def test_an_unknown_figure_is_an_error_not_a_hang() -> None:
+    with FigureDrawer(helpers=1) as drawer:
+        drawer.submit("x", ("no_such_figure", (), {}))
+        with pytest.raises(AttributeError):
+            drawer.results()
