@@ -12,7 +12,7 @@ import robometry
 from robometry.cli import app
 from robometry.errors import UnreachableError
 from robometry.iso9283.geometry import Cube, iso_points
-from robometry.iso9283.plan import find_cube, plan_arc, plan_csv, plan_iso
+from robometry.iso9283.plan import default_region, find_cube, plan_arc, plan_csv, plan_iso
 
 ABB = robometry.load_robot("abb-irb1410").with_tool(np.array([0.03, 0.0, 0.12, 0, 0, 0]))
 
@@ -36,6 +36,37 @@ def test_auto_cube_fits_the_region_and_is_reachable() -> None:
     plan_iso(ABB, cube)  # raises if not reachable on one branch
     std = find_cube(ABB, lo, hi, grid=5, standard_edges=True)
     assert std.edge_m in (0.25, 0.40, 0.63, 1.00) and std.edge_m <= cube.edge_m + 1e-9
+
+
+def _every_bisection(model: robometry.RobotModel, lo: np.ndarray, hi: np.ndarray, plane: str,
+                     grid: int) -> tuple[np.ndarray, float]:
+    """The cube search as a reference: every centre's bisection run to the end."""
+    from robometry.iso9283.plan import DEFAULT_ORIENTATION_RAD, _reachable_cubes
+
+    axes = [np.linspace(lo[i], hi[i], grid + 2)[1:-1] for i in range(3)]
+    centers = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    lo_e = np.zeros(len(centers))
+    hi_e = 2.0 * np.minimum(centers - lo, hi - centers).min(axis=1)
+    start = _reachable_cubes(model, centers, np.full(len(centers), 1e-3), plane,
+                             DEFAULT_ORIENTATION_RAD, 0.1)
+    lo_e[start] = 1e-3
+    for _ in range(24):
+        mid = 0.5 * (lo_e + hi_e)
+        ok = _reachable_cubes(model, centers, mid, plane, DEFAULT_ORIENTATION_RAD, 0.1) & start
+        lo_e, hi_e = np.where(ok, mid, lo_e), np.where(ok, hi_e, mid)
+    best = int(np.argmax(lo_e))
+    return centers[best], float(lo_e[best])
+
+
+@pytest.mark.parametrize("name", ["abb-irb1410", "ur5"])
+@pytest.mark.parametrize("plane", ["C1-C2-C7-C8", "C3-C4-C5-C6"])
+def test_the_cube_search_finds_what_every_bisection_finds(name: str, plane: str) -> None:
+    # the search stops the bisection of centres that can no longer be the largest
+    model = robometry.load_robot(name)
+    lo, hi = default_region(model)
+    cube = find_cube(model, lo, hi, plane=plane, grid=5)
+    center, edge = _every_bisection(model, lo, hi, plane, grid=5)
+    assert cube.edge_m == edge and np.array_equal(cube.center_m, center)
 
 
 def test_arc_is_above_the_cube_and_reachable() -> None:

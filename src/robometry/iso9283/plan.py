@@ -230,12 +230,19 @@ def find_cube(
         lo_e = np.where(_reachable_cubes(model, centers, small, plane, orientation_abc_rad,
                                          fraction), small, 0.0)
         hi_e = fit.copy()
+        live = lo_e > 0
         for _ in range(24):
+            # a centre whose upper bound is below the best lower bound can no longer be
+            # the largest: its bisection stops (each centre's is independent of the
+            # others', so the largest cube is the one the full search finds)
+            live &= hi_e > lo_e.max()
             mid = 0.5 * (lo_e + hi_e)
-            ok = _reachable_cubes(model, centers, mid, plane, orientation_abc_rad, fraction)
-            ok &= lo_e > 0
+            ok = np.zeros(len(centers), dtype=bool)
+            if live.any():
+                ok[live] = _reachable_cubes(model, centers[live], mid[live], plane,
+                                            orientation_abc_rad, fraction)
             lo_e = np.where(ok, mid, lo_e)
-            hi_e = np.where(ok, hi_e, mid)
+            hi_e = np.where(ok | ~live, hi_e, mid)
         edges = lo_e
     best = int(np.argmax(edges))
     if edges[best] <= 0:
