@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 import robometry
 from robometry.cli import app
-from robometry.errors import UnreachableError
+from robometry.errors import InputError, UnreachableError
 from robometry.iso9283.geometry import Cube, iso_points
 from robometry.iso9283.plan import default_region, find_cube, plan_arc, plan_csv, plan_iso
 
@@ -47,9 +47,9 @@ def _every_bisection(model: robometry.RobotModel, lo: np.ndarray, hi: np.ndarray
     centers = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     lo_e = np.zeros(len(centers))
     hi_e = 2.0 * np.minimum(centers - lo, hi - centers).min(axis=1)
-    start = _reachable_cubes(model, centers, np.full(len(centers), 1e-3), plane,
-                             DEFAULT_ORIENTATION_RAD, 0.1)
-    lo_e[start] = 1e-3
+    small = np.minimum(1e-3, hi_e)
+    start = _reachable_cubes(model, centers, small, plane, DEFAULT_ORIENTATION_RAD, 0.1)
+    lo_e[start] = small[start]
     for _ in range(24):
         mid = 0.5 * (lo_e + hi_e)
         ok = _reachable_cubes(model, centers, mid, plane, DEFAULT_ORIENTATION_RAD, 0.1) & start
@@ -67,6 +67,18 @@ def test_the_cube_search_finds_what_every_bisection_finds(name: str, plane: str)
     cube = find_cube(model, lo, hi, plane=plane, grid=5)
     center, edge = _every_bisection(model, lo, hi, plane, grid=5)
     assert cube.edge_m == edge and np.array_equal(cube.center_m, center)
+
+
+def test_a_cube_in_a_tiny_region_stays_inside_it() -> None:
+    model = robometry.load_robot("abb-irb1410")
+    lo = np.array([0.8, -0.0006, 0.8])
+    hi = lo + 0.0012  # grid 2: each centre's box allows 0.4 mm
+    cube = find_cube(model, lo, hi, grid=2)
+    assert np.all(cube.corners_m >= lo - 1e-15) and np.all(cube.corners_m <= hi + 1e-15)
+    center, edge = _every_bisection(model, lo, hi, "C1-C2-C7-C8", grid=2)
+    assert cube.edge_m == edge and np.array_equal(cube.center_m, center)
+    with pytest.raises(InputError, match="grid"):
+        find_cube(model, lo, hi, grid=0)
 
 
 def test_arc_is_above_the_cube_and_reachable() -> None:

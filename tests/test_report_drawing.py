@@ -6,14 +6,21 @@ from __future__ import annotations
 
 import base64
 import filecmp
+import os
+import pickle
+import subprocess
+import sys
+import time
 from pathlib import Path
+from types import SimpleNamespace
+from typing import cast
 
 import numpy as np
 import pytest
 
 from robometry.report import drawing
 from robometry.report.drawing import FigureDrawer, FigureJob, draw
-from robometry.report.html import FigureFeed, write_report
+from robometry.report.html import _FIGURES, FigureFeed, figure_jobs, write_report
 from robometry.study.config import SensitivityConfig, StudySteps, load_config
 from robometry.study.pipeline import StudyResult, paper_config, run_study
 
@@ -27,12 +34,13 @@ JOBS: dict[str, FigureJob] = {
 
 
 def test_a_helper_draws_the_same_png_as_this_process() -> None:
-    with FigureDrawer(helpers=1) as drawer:
-        assert drawer.helpers_running == 1
+    with FigureDrawer(helper=True) as drawer:
+        assert drawer.helper_running
         for key, job in JOBS.items():
             drawer.submit(key, job)
         drawer.submit("none", None)
         got = drawer.results()
+        assert drawer.delivered == set(JOBS)  # the helper drew them, not the fallback
     assert got["none"] is None
     for key, job in JOBS.items():
         png = got[key]
@@ -41,8 +49,9 @@ def test_a_helper_draws_the_same_png_as_this_process() -> None:
 
 
 def test_figures_a_dead_helper_owed_are_drawn_here() -> None:
-    with FigureDrawer(helpers=1) as drawer:
-        drawer._helpers[0].proc.kill()  # dies before or while it draws
+    with FigureDrawer(helper=True) as drawer:
+        assert drawer._helper is not None
+        drawer._helper.proc.kill()  # dies before or while it draws
         for key, job in JOBS.items():
             drawer.submit(key, job)
         got = drawer.results()
@@ -51,7 +60,7 @@ def test_figures_a_dead_helper_owed_are_drawn_here() -> None:
 
 def test_a_figure_that_fails_in_the_helper_fails_here_with_its_own_error() -> None:
     bad: FigureJob = ("ecdf_figure", ({"P1": np.zeros(3)},), {})  # xlabel, title missing
-    with FigureDrawer(helpers=1) as drawer:
+    with FigureDrawer(helper=True) as drawer:
         drawer.submit("bad", bad)
         drawer.submit("ecdf", JOBS["ecdf"])
         with pytest.raises(TypeError, match="xlabel"):
@@ -59,8 +68,9 @@ def test_a_figure_that_fails_in_the_helper_fails_here_with_its_own_error() -> No
 
 
 def test_the_helper_is_gone_when_the_drawer_closes() -> None:
-    with FigureDrawer(helpers=1) as drawer:
-        proc = drawer._helpers[0].proc
+    with FigureDrawer(helper=True) as drawer:
+        assert drawer._helper is not None
+        proc = drawer._helper.proc
         assert proc.poll() is None
     assert proc.poll() is not None
 
@@ -68,16 +78,67 @@ def test_the_helper_is_gone_when_the_drawer_closes() -> None:
 def test_no_helper_on_one_core_or_when_asked_for_one_thread(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr("robometry.kinematics._threads.available_cores", lambda: 4)
-    monkeypatch.setenv("ROBOMETRY_THREADS", "1")
-    assert drawing.helpers_wanted() == 0
+    for one in ("1", " 01 "):
+        monkeypatch.setenv("ROBOMETRY_THREADS", one)
+        assert not drawing.helper_wanted()
+    monkeypatch.setenv("ROBOMETRY_THREADS", "2")
+    assert drawing.helper_wanted()
     monkeypatch.delenv("ROBOMETRY_THREADS")
-    assert drawing.helpers_wanted() == drawing.HELPERS
+    assert drawing.helper_wanted()
     monkeypatch.setattr("robometry.kinematics._threads.available_cores", lambda: 1)
-    assert drawing.helpers_wanted() == 0
+    assert not drawing.helper_wanted()
     with FigureDrawer() as drawer:  # no helper: drawn here, on request
         drawer.submit("ecdf", JOBS["ecdf"])
-        assert drawer.helpers_running == 0
+        assert not drawer.helper_running
         assert drawer.results() == {"ecdf": draw(JOBS["ecdf"])}
+
+
+def test_a_job_that_cannot_be_pickled_is_drawn_here_without_waiting(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    class Samples(dict[str, np.ndarray]):  # a local class: its objects do not pickle
+        pass
+
+    unpicklable: FigureJob = ("ecdf_figure", (Samples(P1=RNG.normal(size=20)), "x", "t"), {})
+    with pytest.raises(Exception, match="local"):
+        pickle.dumps(unpicklable)
+    with FigureDrawer(helper=True) as drawer:
+        drawer.submit("local", unpicklable)
+        drawer.submit("hist", JOBS["hist"])
+        start = time.monotonic()
+        got = drawer.results()
+        assert time.monotonic() - start < 30.0  # not the timeout's wait
+        assert drawer.delivered == {"hist"}
+    assert got == {"local": draw(unpicklable), "hist": draw(JOBS["hist"])}
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_a_drawer_serves_one_report() -> None:
+    drawer = FigureDrawer()
+    drawer.submit("ecdf", JOBS["ecdf"])
+    with pytest.raises(ValueError, match="submitted already"):
+        drawer.submit("ecdf", JOBS["hist"])
+    drawer.results()
+    with pytest.raises(RuntimeError, match="new one"):
+        drawer.submit("hist", JOBS["hist"])
+    with pytest.raises(RuntimeError, match="called already"):
+        drawer.results()
+
+
+def test_what_the_helper_prints_does_not_spoil_its_answers(tmp_path: Path) -> None:
+    # a library writing to the helper's stdout would corrupt the answers on that pipe
+    (tmp_path / "sitecustomize.py").write_text("print('noise from a library')\n")
+    env_path = os.environ.get("PYTHONPATH", "")
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env_path])
+    sys.path.insert(0, str(tmp_path))  # the helper gets this process's path
+    try:
+        with FigureDrawer(helper=True) as drawer:
+            drawer.submit("hist", JOBS["hist"])
+            got = drawer.results()
+            assert drawer.delivered == {"hist"}
+    finally:
+        sys.path.remove(str(tmp_path))
+        os.environ["PYTHONPATH"] = env_path
+    assert got["hist"] == draw(JOBS["hist"])
 
 
 TINY = paper_config().model_copy(update={
@@ -124,7 +185,15 @@ def test_the_cli_report_equals_the_api_report(tmp_path: Path, monkeypatch: pytes
                                               capsys: pytest.CaptureFixture[str]) -> None:
     from robometry.cli import main
 
-    monkeypatch.setattr(drawing, "helpers_wanted", lambda: 1)  # a helper on any machine
+    monkeypatch.setattr(drawing, "helper_wanted", lambda: True)  # a helper on any machine
+    delivered: list[frozenset[str]] = []
+    results = FigureDrawer.results
+
+    def recorded(self: FigureDrawer) -> dict[str, str | None]:
+        got = results(self)
+        delivered.append(self.delivered)
+        return got
+    monkeypatch.setattr(FigureDrawer, "results", recorded)
     cfg = tmp_path / "tiny.toml"
     cfg.write_text("[sensitivity]\ncycles = 5\nrepetitions = 10\ncombined_robots = 10\n"
                    "[study]\nmap_configs = 60\ndesign_points = 3\nvalidation_robots = 5\n")
@@ -133,6 +202,8 @@ def test_the_cli_report_equals_the_api_report(tmp_path: Path, monkeypatch: pytes
     with pytest.raises(SystemExit) as exc:
         main()
     assert exc.value.code in (0, None), capsys.readouterr().err
+    # every figure came from the helper, none from the fallback
+    assert delivered == [{"plan", "kinematic", "maps", "montecarlo", "validation"}]
     write_report(run_study(load_config(cfg)), tmp_path / "api")
     cmp = filecmp.dircmp(tmp_path / "cli", tmp_path / "api")
     assert not cmp.diff_files and not cmp.left_only and not cmp.right_only
@@ -140,7 +211,31 @@ def test_the_cli_report_equals_the_api_report(tmp_path: Path, monkeypatch: pytes
 
 
 def test_an_unknown_figure_is_an_error_not_a_hang() -> None:
-    with FigureDrawer(helpers=1) as drawer:
+    with FigureDrawer(helper=True) as drawer:
         drawer.submit("x", ("no_such_figure", (), {}))
         with pytest.raises(AttributeError):
             drawer.results()
+
+
+def test_each_figure_reads_only_the_fields_it_names(
+        handed_over: tuple[StudyResult, list[tuple[str, dict[str, object]]]]) -> None:
+    # what lets the feed build a figure before the study has ended
+    result = handed_over[0]
+    jobs = figure_jobs(result)
+    for name, (needs, make) in _FIGURES.items():
+        part = cast(StudyResult, SimpleNamespace(**{f: getattr(result, f) for f in needs}))
+        assert pickle.dumps(make(part)) == pickle.dumps(jobs[name]), name
+
+
+def test_the_helper_unpickles_the_jobs_without_the_kinematics(
+        handed_over: tuple[StudyResult, list[tuple[str, dict[str, object]]]]) -> None:
+    jobs = {k: v for k, v in figure_jobs(handed_over[0]).items() if v is not None}
+    assert {"plan", "maps", "kinematic"} <= set(jobs)
+    probe = ("import pickle, sys; pickle.loads(sys.stdin.buffer.read()); "
+             "import robometry.report.figures; "
+             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+             "('numba', 'scipy', 'pandas', 'pydantic') or m.startswith('robometry.kinematics')))")
+    out = subprocess.run([sys.executable, "-c", probe], input=pickle.dumps(jobs),
+                         capture_output=True, check=True).stdout.decode()
+    assert out.strip() == "[]"
+

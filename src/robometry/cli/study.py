@@ -16,7 +16,7 @@ from robometry.errors import InputError
 
 if TYPE_CHECKING:
     from robometry.report.drawing import FigureDrawer
-    from robometry.study.config import GlobalSensitivityConfig
+    from robometry.study.config import GlobalSensitivityConfig, StudyConfig
 
 # The command's work and its libraries (NumPy, numba, pydantic, the report's matplotlib
 # and jinja2) are imported when it runs: ``robometry study --help`` loads typer and rich.
@@ -41,68 +41,73 @@ def register(app: typer.Typer) -> None:
             "or a running scheduler's address, e.g. tcp://host:8786."),
     ) -> None:
         """Run the whole sensitivity study and write DIR/index.html with CSV and JSON."""
-        from robometry.report.drawing import FigureDrawer, helpers_wanted
+        from robometry.files import check_outputs
+        from robometry.report import REPORT_KIND
+        from robometry.report.drawing import FigureDrawer, helper_wanted
+        from robometry.study.config import load_config
 
-        # first: the figures' helper process imports matplotlib while this one imports
-        # and runs the study (it is killed at once if the input is refused)
-        with FigureDrawer(helpers_wanted()) as drawer:
-            _study(robot, config, out, seed, sobol_samples, dask, drawer)
+        with _libraries_frozen():
+            # before the work, not after it
+            check_outputs({}, [config, robot], folders={"--out": out}, folder_kind=REPORT_KIND)
+            cfg = None
+            if config is not None:
+                cfg = load_config(config)
+                check_outputs({}, [cfg.robot, *(v for v in cfg.errors.model_dump().values()
+                                                if v)],
+                              folders={"--out": out}, folder_kind=REPORT_KIND)
+                updates: dict[str, object] = {}
+                if robot is not None:
+                    updates["robot"] = robot
+                if seed is not None:
+                    updates["seed"] = seed
+                cfg = cfg.model_copy(update=updates)
+            sobol = None if sobol_samples is None else sobol_config(sobol_samples)
+            # the figures' helper process imports matplotlib while this one imports and
+            # runs the study
+            with FigureDrawer(helper_wanted()) as drawer:
+                _study(cfg, robot, seed, sobol, out, dask, drawer)
 
 
-def _study(robot: str | None, config: Path | None, out: Path, seed: int | None,
-           sobol_samples: int | None, dask: str | None, drawer: FigureDrawer) -> None:
-    """The study command's work (see ``study_command``), its figures drawn by ``drawer``."""
+def _study(cfg: StudyConfig | None, robot: str | None, seed: int | None,
+           sobol: GlobalSensitivityConfig | None, out: Path, dask: str | None,
+           drawer: FigureDrawer) -> None:
+    """The study command's work on its checked input (``cfg`` from ``--config``, else the
+    paper's setting for ``robot``), its figures drawn by ``drawer``."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from robometry.executor import open_executor
-    from robometry.files import check_outputs
-    from robometry.report.html import REPORT_KIND, FigureFeed, write_report
+    from robometry.report.html import FigureFeed, write_report
     from robometry.study.compile_ahead import compile_ahead
-    from robometry.study.config import load_config
     from robometry.study.pipeline import STEPS, paper_config, run_study
 
-    with _libraries_frozen():
-        # before the work, not after it
-        check_outputs({}, [config, robot], folders={"--out": out}, folder_kind=REPORT_KIND)
-        if config is not None:
-            cfg = load_config(config)
-            check_outputs({}, [cfg.robot, *(v for v in cfg.errors.model_dump().values() if v)],
-                          folders={"--out": out}, folder_kind=REPORT_KIND)
-            updates: dict[str, object] = {}
-            if robot is not None:
-                updates["robot"] = robot
-            if seed is not None:
-                updates["seed"] = seed
-            cfg = cfg.model_copy(update=updates)
-        else:
-            cfg = paper_config(robot or "abb-irb1410", 1 if seed is None else seed)
-        if sobol_samples is not None:
-            cfg = cfg.model_copy(update={"global_sensitivity": sobol_config(sobol_samples)})
-        start = time.perf_counter()
-        with console.status("loading the kernels (a first run compiles them)…"):
-            compile_ahead(str(cfg.robot))
-        with console.status("starting the executor…"):
-            executor = open_executor(dask)  # first: an unreachable scheduler fails fast
-        with executor, Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                      TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
-                      console=console, transient=False) as bar:
-            task = bar.add_task(f"study of {cfg.robot}", total=len(STEPS) + 1)
+    if cfg is None:
+        cfg = paper_config(robot or "abb-irb1410", 1 if seed is None else seed)
+    if sobol is not None:
+        cfg = cfg.model_copy(update={"global_sensitivity": sobol})
+    start = time.perf_counter()
+    with console.status("loading the kernels (a first run compiles them)…"):
+        compile_ahead(str(cfg.robot))
+    with console.status("starting the executor…"):
+        executor = open_executor(dask)  # first: an unreachable scheduler fails fast
+    with executor, Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                  TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                  console=console, transient=False) as bar:
+        task = bar.add_task(f"study of {cfg.robot}", total=len(STEPS) + 1)
 
-            def advance(step: str) -> None:
-                if bar.tasks[task].description != f"study of {cfg.robot}":
-                    bar.advance(task)
-                bar.update(task, description=f"{cfg.robot}: {step}")
+        def advance(step: str) -> None:
+            if bar.tasks[task].description != f"study of {cfg.robot}":
+                bar.advance(task)
+            bar.update(task, description=f"{cfg.robot}: {step}")
 
-            result = run_study(cfg, progress=advance, executor=executor,
-                           done=FigureFeed(drawer))
-            bar.advance(task)
-            bar.update(task, description=f"{cfg.robot}: report")
-            index = write_report(result, out, drawer)
-            bar.advance(task)
-            bar.update(task, description=f"{cfg.robot}: done")
-        console.print(f"wrote {index} (and tables/*.csv, study.json) in "
-                      f"{time.perf_counter() - start:.1f} s ({executor.describe()})")
-        print_verdict(result)
+        result = run_study(cfg, progress=advance, executor=executor, done=FigureFeed(drawer))
+        bar.advance(task)
+        bar.update(task, description=f"{cfg.robot}: report")
+        index = write_report(result, out, drawer)
+        bar.advance(task)
+        bar.update(task, description=f"{cfg.robot}: done")
+    console.print(f"wrote {index} (and tables/*.csv, study.json) in "
+                  f"{time.perf_counter() - start:.1f} s ({executor.describe()})")
+    print_verdict(result)
 
 
 @contextmanager

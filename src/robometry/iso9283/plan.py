@@ -216,6 +216,9 @@ def find_cube(
     if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
         raise InputError("the search region needs min < max on x, y and z "
                          f"(got min {lo.tolist()}, max {hi.tolist()} m)")
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 1:
+        raise InputError(f"the cube search needs a grid of at least 1 centre per axis, got "
+                         f"{grid!r}")
     axes = [np.linspace(lo[i], hi[i], grid + 2)[1:-1] for i in range(3)]
     centers = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     fit = 2.0 * np.minimum(centers - lo, hi - centers).min(axis=1)  # edge bound by the box
@@ -226,7 +229,7 @@ def find_cube(
                                                 orientation_abc_rad, fraction)
             edges = np.where(ok, e, edges)
     else:
-        small = np.full(len(centers), 1e-3)
+        small = np.minimum(1e-3, fit)  # the first cube tried: 1 mm, or what the box allows
         lo_e = np.where(_reachable_cubes(model, centers, small, plane, orientation_abc_rad,
                                          fraction), small, 0.0)
         hi_e = fit.copy()

@@ -83,39 +83,37 @@ def plan_figure(model: RobotModel, plan: TestPlan, cube: Cube | None = None,
     colour and marker. Fixed layout (no tight bounding box: it redraws the figure)."""
     from robometry.report.views import plan_view
 
-    return draw_plan(model.name, *plan_view(model, plan, seed, n_cloud), plan, cube,
-                     plane_corners_m, extra)
+    return draw_plan(**plan_view(model, plan, cube, plane_corners_m, extra, seed, n_cloud))
 
 
-def draw_plan(robot_name: str, cloud_mm: np.ndarray, arm_mm: np.ndarray, plan: TestPlan,
-              cube: Cube | None = None, plane_corners_m: np.ndarray | None = None,
-              extra: Sequence[tuple[TestPlan, str]] = ()) -> Figure:
-    """:func:`plan_figure` from its computed view (:func:`plan_view`): draws without
-    the robot model (so that a process without the kinematics kernels can draw it)."""
+def draw_plan(robot_name: str, cloud_mm: np.ndarray, arm_mm: np.ndarray, arm_label: str,
+              sets: Sequence[tuple[str, str, Sequence[str], np.ndarray]],
+              cube_corners_mm: np.ndarray | None, plane_corners_mm: np.ndarray | None
+              ) -> Figure:
+    """:func:`plan_figure` from plain arrays and names [mm] (what
+    :func:`robometry.report.views.plan_view` computes from the model and the plans), so
+    that a process with matplotlib alone can draw it: ``sets`` are (the set's label,
+    which picks its colour and marker, its legend label, point names, positions (k, 3))."""
     fig = new_figure((9, 5.6))
     ax: Any = fig.add_axes((0.0, 0.0, 0.7, 0.94), projection="3d")  # mplot3d: untyped
     # dots without outline (the size of outlined s=2 dots) and without depth shading:
     # half the drawing, and the faint cloud stays visible behind the points
     ax.scatter(*cloud_mm.T, s=_solid_dot(2.0), linewidths=0, depthshade=False, alpha=0.12,
                color="tab:gray", label="reachable (random q)")
-    if cube is not None:
-        c = cube.corners_m / MM
+    if cube_corners_mm is not None:
         for i, j in _EDGES:
-            ax.plot(*np.stack([c[i], c[j]]).T, color="tab:blue", lw=1)
-    if plane_corners_m is not None:
-        k = np.vstack([plane_corners_m, plane_corners_m[:1]]) / MM
+            ax.plot(*np.stack([cube_corners_mm[i], cube_corners_mm[j]]).T, color="tab:blue",
+                    lw=1)
+    if plane_corners_mm is not None:
+        k = np.vstack([plane_corners_mm, plane_corners_mm[:1]])
         ax.plot(*k.T, color="tab:orange", lw=1.5, label="test plane")
-    sets = [(plan, "command poses" if not extra else "test plan"), *extra]
-    for tp, label in sets:
+    for label, legend, names, pts in sets:
         color, marker = next((v for key, v in _SET_STYLE.items() if label.startswith(key)),
                              ("tab:red", "o"))
-        pts = tp.poses[:, :3, 3] / MM
-        ax.scatter(*pts.T, s=30, color=color, marker=marker, depthshade=False,
-                   label=f"{min(tp.names)}–{max(tp.names)}: {label}" if extra else label)
-        for name, p in zip(tp.names, pts, strict=True):
+        ax.scatter(*pts.T, s=30, color=color, marker=marker, depthshade=False, label=legend)
+        for name, p in zip(names, pts, strict=True):
             ax.text(*p, f" {name}", fontsize=8, color=color)
-    ax.plot(*arm_mm.T, "-o", color="k", lw=2, ms=3,
-            label=f"arm at {plan.names[0]} ({plan.branch})")
+    ax.plot(*arm_mm.T, "-o", color="k", lw=2, ms=3, label=arm_label)
     _label_3d(ax, ticks=6)
     fig.suptitle(f"{robot_name}: test points in the workspace (base frame)", fontsize=10,
                  x=0.35, y=0.985)

@@ -35,6 +35,7 @@ from robometry.analysis.sobol import SobolResult, sobol_json, sobol_rows
 from robometry.analysis.workspace import map_patterns
 from robometry.files import check_output_folder, output_folder
 from robometry.output.common import rows_csv
+from robometry.report import REPORT_KIND
 from robometry.report.drawing import FigureDrawer, FigureJob
 from robometry.report.tables import ReportTable, build_tables, plans_with_labels
 from robometry.report.verdict import (
@@ -174,8 +175,6 @@ def summary_lines(r: StudyResult, v: Verdict | None = None) -> list[str]:
 PLOTLY_FILE = "plotly.min.js"
 """plotly.js beside the page, loaded by it only for the interactive map (the page's
 script names it too)."""
-REPORT_KIND = "report"
-"""The kind recorded in a report folder's output marker (:data:`robometry.files.OUTPUT_MARKER`)."""
 
 
 def check_report_folder(out_dir: str | Path) -> Path:
@@ -186,11 +185,10 @@ def check_report_folder(out_dir: str | Path) -> Path:
 
 def _plan_job(r: StudyResult) -> FigureJob:
     c = r.setup.cube
-    return ("draw_plan", (r.setup.model.name,
-                          *plan_view(r.setup.model, r.setup.plan, n_cloud=2000),
-                          r.setup.plan, c,
-                          None if c is None else c.plane_corners_m(r.setup.config.plan.plane)),
-            {"extra": plans_with_labels(r)[1:]})
+    return ("draw_plan", (), plan_view(
+        r.setup.model, r.setup.plan, c,
+        None if c is None else c.plane_corners_m(r.setup.config.plan.plane),
+        plans_with_labels(r)[1:], n_cloud=2000))
 
 
 def _kinematic_job(r: StudyResult) -> FigureJob:
