@@ -54,6 +54,7 @@ from robometry.kinematics import (  # noqa: E402
     fk,
     geometric_jacobian,
     identification_jacobian,
+    joint_axes,
     link_frames,
 )
 from robometry.robot import RobotModel  # noqa: E402
@@ -210,6 +211,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
     id_out = np.empty((n_id, 6, n_par))
     angles = (Q + model.theta).ravel()
     trig = np.empty_like(angles)
+    # a calibrated model with Hayati's β on joint 3 runs the general block path, the
+    # nominal one (six revolute rows with β = 0) the six-row register path
+    general = model.with_parameters(beta3=1e-9)
 
     def pin_loop() -> np.ndarray:
         res = np.empty((n_pin, 4, 4))
@@ -224,9 +228,13 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         "fk out=": lambda: fk(model, Q, out=out),
         "fk positions out=": lambda: fk(model, Q, positions=True, out=pos),
         f"fk out=, {cores} threads": lambda: fk(model, Q, out=out, threads=cores),
+        "fk out=, general path (β3 ≠ 0)": lambda: fk(general, Q, out=out),
+        "fk positions out=, general path (β3 ≠ 0)": lambda: fk(general, Q, positions=True,
+                                                                out=pos),
         "RTB ets().eval": lambda: ets.eval(Q),
         "pinocchio loop": pin_loop,
         "geometric Jacobian": lambda: geometric_jacobian(model, Q),
+        "geometric Jacobian, general path (β3 ≠ 0)": lambda: geometric_jacobian(general, Q),
         f"geometric Jacobian, {cores} threads": lambda: geometric_jacobian(model, Q,
                                                                             threads=cores),
         "identification Jacobian": lambda: identification_jacobian(model, Q[:n_id]),
@@ -248,6 +256,10 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         "fk positions out=": pose_residual(fk(model, Q, positions=True), ref),
         f"fk out=, {cores} threads": pose_residual(fk(model, Q, threads=cores), ref),
         "RTB ets().eval": pose_residual(ets.eval(Q), ref),
+        "fk out=, general path (β3 ≠ 0)": pose_residual(
+            fk(general, Q), link_frames(general, Q)[:, -1] @ general.tool_T),
+        "fk positions out=, general path (β3 ≠ 0)": pose_residual(
+            fk(general, Q, positions=True), link_frames(general, Q)[:, -1] @ general.tool_T),
         "pinocchio loop": pose_residual(pin_loop(), ref[:n_pin]),
     }
     Jg = geometric_jacobian(model, Q[:500])
@@ -255,6 +267,11 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
                       for q in Q[:500]])
     residual["geometric Jacobian"] = float(np.abs(Jg - J_pin).max())
+    axes, origins = joint_axes(general, Q[:500])  # [z_j × (p − o_j); z_j] from NumPy
+    lever = fk(general, Q[:500])[:, None, :3, 3] - origins
+    J_ref = np.concatenate([np.swapaxes(np.cross(axes, lever), 1, 2), np.swapaxes(axes, 1, 2)], 1)
+    residual["geometric Jacobian, general path (β3 ≠ 0)"] = float(
+        np.abs(geometric_jacobian(general, Q[:500]) - J_ref).max())
     residual[f"geometric Jacobian, {cores} threads"] = float(
         np.abs(geometric_jacobian(model, Q, threads=cores) - geometric_jacobian(model, Q)).max())
     J_id = identification_jacobian(model, Q[:n_id])

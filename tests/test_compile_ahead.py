@@ -8,6 +8,7 @@ from typing import Any
 
 import pytest
 
+import robometry
 from robometry.kinematics import _ik_kernels, _kernels, row_variants
 from robometry.study import compile_ahead
 
@@ -25,11 +26,11 @@ def _cannot_start(*args: Any, **kwargs: Any) -> None:
 
 
 def _kernels_compiled() -> list[str]:
-    missing = [d.__name__ for d in (_kernels.fk_one_mdh, _kernels.fk_mdh,
-                                     _kernels.fk_positions_mdh, _kernels.gravity_torques_mdh,
-                                     _kernels.identification_chain, row_variants._positions,
-                                     _ik_kernels.ik_spherical) if not d.signatures]
-    return missing
+    kernels = list(compile_ahead._kernels_of(robometry.load_robot("abb-irb1410")))
+    assert {_kernels.fk_one_mdh, _kernels.rx6_mdh, _kernels.gravity_torques_mdh,
+            _kernels.identification_chain, row_variants._positions,
+            _ik_kernels.ik_spherical} <= set(kernels)
+    return [d.__name__ for d in kernels if not d.signatures]
 
 
 def test_warm_cache_starts_no_child(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -47,7 +48,7 @@ def test_cold_cache_without_child_compiles_here(monkeypatch: pytest.MonkeyPatch)
         started.append(args)
         raise OSError("no processes left")
 
-    monkeypatch.setattr(compile_ahead, "_cached", lambda d: d is not _kernels.fk_mdh)
+    monkeypatch.setattr(compile_ahead, "_cached", lambda d: d is not _kernels.rx6_mdh)
     monkeypatch.setattr(subprocess, "Popen", fail)
     assert compile_ahead.compile_ahead("abb-irb1410") is True
     assert len(started) == 1  # tried, failed: this process did the child's group

@@ -18,9 +18,9 @@ from robometry.kinematics import (
     joint_axes,
     link_frames,
 )
-from robometry.kinematics.fk import as_joint_batch
+from robometry.kinematics.fk import as_joint_batch, kernel_chain
 from robometry.robot.convert import mdh_to_dh
-from robometry.robot.model import RobotModel
+from robometry.robot.model import RobotModel, kinematic_parameter_names
 from robometry.spatial import pose, rotx, roty, rotz
 
 SIZES = (1, _kernels.SMALL - 1, _kernels.SMALL, _kernels.BLOCK - 1, _kernels.BLOCK + 1, 200)
@@ -51,6 +51,69 @@ def test_kernels_match_numpy_chain_at_every_batch_size(robot: RobotModel, n: int
     np.testing.assert_array_equal(fk(model, q[0]), T[0])  # the one-pose path
     np.testing.assert_array_equal(model.fk(q[0]), T[0])  # its method
     np.testing.assert_array_equal(model.fk(q[0], flange=True), fk(model, q, flange=True)[0])
+
+
+def _rx6_model(robot: RobotModel) -> RobotModel:
+    """The robot with a base and tool that move every entry and twists of no special
+    value (as identified ones), its rows still revolute with β = 0 (the six-row
+    register path of the kernels)."""
+    twists = {f"alpha{j}": robot.alpha[j - 1] + 1e-3 * j for j in range(1, 7)}
+    return robot.with_parameters(**{"base.z": 0.3, "base.rx": 0.1, "base.y": -0.2,
+                                    "tool.x": 0.05, "tool.z": 0.1, "tool.ry": 0.3,
+                                    "tool.rz": -0.4, "a3": 0.0123, "d4": 0.3456, **twists})
+
+
+def _rx6(model: RobotModel) -> bool:
+    return kernel_chain(model, np.zeros((1, model.n_joints)), None).rx6
+
+
+def test_six_row_path_is_taken_where_it_applies(robot: RobotModel) -> None:
+    from test_prismatic import MODELS
+
+    assert _rx6(robot) and _rx6(_rx6_model(robot))
+    assert not _rx6(robot.with_parameters(beta3=0.02))  # a general row: the block path
+    assert not any(_rx6(model) for model in MODELS.values())  # prismatic rows
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_six_row_path_matches_the_one_pose_path_bit_for_bit(robot: RobotModel, n: int
+                                                            ) -> None:
+    # the batch's register chain and the one-pose chain run the same operations in the
+    # same order: the same numbers, not just close ones
+    model = _rx6_model(robot)
+    q = random_q(model, n, seed=n + 7)
+    T = fk(model, q)
+    for k in range(n):
+        np.testing.assert_array_equal(T[k], fk(model, q[k]))
+    np.testing.assert_array_equal(fk(model, q, positions=True), T[:, :3, 3])
+    np.testing.assert_array_equal(fk(model, q, flange=True)[-1], model.fk(q[-1], flange=True))
+    np.testing.assert_allclose(T, link_frames(model, q)[:, -1] @ model.tool_T, rtol=0,
+                               atol=1e-13)
+    J = geometric_jacobian(model, q)
+    np.testing.assert_allclose(J, _reference_jacobian(model, q), rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(J[-1], geometric_jacobian(model, q[-1:])[0])
+
+
+def test_six_row_variants_match_one_model_at_a_time() -> None:
+    # errors of θ, d, a, α only (the study's kinematic errors): every variant keeps β = 0
+    abb = robometry.load_robot("abb-irb1410")
+    names = kinematic_parameter_names(abb.n_joints)
+    rng = np.random.default_rng(3)
+    V = np.repeat(abb.kinematic_vector()[None], 4, axis=0)
+    for i, name in enumerate(names):
+        if not name.startswith("beta"):
+            V[:, i] += rng.normal(0.0, 1e-3, 4)
+    q = random_q(abb, 4 * 70, seed=4).reshape(4, 70, 6)
+    assert kernel_chain(abb, q, V).rx6
+    T = fk(abb, q, kinematic_vectors=V)
+    P = fk(abb, q, kinematic_vectors=V, positions=True)
+    J = geometric_jacobian(abb, q, kinematic_vectors=V)
+    for r in range(4):
+        variant = abb.with_kinematic_vector(V[r])
+        np.testing.assert_array_equal(T[r], fk(variant, q[r]))
+        np.testing.assert_array_equal(T[r, 7], fk(variant, q[r, 7]))  # one pose
+        np.testing.assert_array_equal(P[r], T[r, :, :3, 3])
+        np.testing.assert_array_equal(J[r], geometric_jacobian(variant, q[r]))
 
 
 @pytest.mark.parametrize("per_variant", [3, 70])

@@ -9,8 +9,11 @@ exactly beforehand, see :mod:`robometry.robot.convert`). Row j of the chain is
 variable adds to d instead: rotation ``M_j · Rz(θ)``, translation ``pA_j + q · M_j e_z``
 (``slide[j]`` true; see :func:`_joint`).
 
-Each pose runs the whole chain in registers (a 12-tuple of scalars): measured
-faster here than structure-of-arrays chunks, which LLVM would not vectorise.
+Three paths run the chain. A batch of six revolute rows with β = 0 (every built-in
+robot, nominal or with kinematic errors) runs in :func:`rx6_mdh`: each pose's chain in
+registers (a 12-tuple of scalars), vectorised over the poses of a block. Any other
+batch runs joint after joint over blocks of poses held as structure of arrays
+(:func:`_chain_block`), and one pose runs in registers alone (:func:`_chain_one`).
 sin/cos come from an inlined branch-free polynomial (:func:`_sincos`), about 5×
 cheaper than libm's calls and vectorisable where a loop allows.
 """
@@ -127,6 +130,12 @@ def _start(base):  # type: ignore[no-untyped-def]
             base[2, 0], base[2, 1], base[2, 2], base[0, 3], base[1, 3], base[2, 3])
 
 
+@njit(inline="always")
+def _start12(v):  # type: ignore[no-untyped-def]
+    """A pose packed as a 12-vector (R row-major, then p) as a 12-tuple."""
+    return (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11])
+
+
 # --- structure of arrays: B poses at a time, one joint after the other ------------------
 # Packed constants (built by ``kinematics.fk``): ``rows`` (R, n, ROW) per joint
 # [M row-major (9), pA (3), θ offset, prismatic (0/1), β = 0 flag (0/1), 0] and ``ends``
@@ -226,8 +235,7 @@ def _chain_one(qk, rows, start):  # type: ignore[no-untyped-def]
     """The pose of joint variables qk (n,) through the chain, held in registers (a
     12-tuple): the path for a few poses, where the blocks' set-up would cost more than
     the poses."""
-    T = (start[0], start[1], start[2], start[3], start[4], start[5],
-         start[6], start[7], start[8], start[9], start[10], start[11])
+    T = _start12(start)
     for j in range(qk.shape[0]):
         row = rows[j]
         m9 = (row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8])
@@ -245,6 +253,172 @@ def _chain_one(qk, rows, start):  # type: ignore[no-untyped-def]
             s, c = _sincos(qk[j] + row[12])
             T = _step_m(T, m9, row[9], row[10], row[11], s, c)
     return T
+
+
+# --- six revolute rows with β = 0 (every built-in robot, nominal or with errors) -------
+# The whole chain of a pose in registers and vectorised over the poses of a block: no
+# pose batch stored and reloaded at every joint, as the block path above does (the rows'
+# constants are scalars before the loop, so the compiler keeps them in registers; with
+# them in an array it could not know that the stores leave them alone). One kernel for
+# poses, points and Jacobians. The same operations in the same order as the block path;
+# as the chain is one expression here, not a loop over joints, the compiler may fuse
+# other pairs of multiply-adds, so with twists of no special value a result may differ
+# from the block path's in its last bit (the built-in nominal models: identical, tested).
+# The one-pose kernel runs this same chain: a batch and its poses one at a time give the
+# same numbers, bit for bit, whatever the slicing or the threads (tested).
+RX6_POSE = 0
+"""Mode of :func:`rx6_mdh`: poses, out (N, 16) = (N, 4, 4) flat."""
+RX6_POINT = 1
+"""Mode of :func:`rx6_mdh`: tool points, out (N, 3)."""
+RX6_JACOBIAN = 2
+"""Mode of :func:`rx6_mdh`: geometric Jacobians, out (N, 36) = (N, 6, 6) flat."""
+
+
+@njit(inline="always")
+def _record(rec, j, i, T):  # type: ignore[no-untyped-def]
+    """rec[j, :, i] = the axis z (the third column of R) and the origin p of pose T."""
+    rec[j, 0, i], rec[j, 1, i], rec[j, 2, i] = T[2], T[5], T[8]
+    rec[j, 3, i], rec[j, 4, i], rec[j, 5, i] = T[9], T[10], T[11]
+
+
+@njit(inline="always")
+def _rx_constants(R):  # type: ignore[no-untyped-def]
+    """Packed rows R (6, ROW) of :func:`rx6_mdh` as scalars: per row (cos α, sin α, pA,
+    θ offset)."""
+    return ((R[0, 4], R[0, 7], R[0, 9], R[0, 10], R[0, 11], R[0, 12]),
+            (R[1, 4], R[1, 7], R[1, 9], R[1, 10], R[1, 11], R[1, 12]),
+            (R[2, 4], R[2, 7], R[2, 9], R[2, 10], R[2, 11], R[2, 12]),
+            (R[3, 4], R[3, 7], R[3, 9], R[3, 10], R[3, 11], R[3, 12]),
+            (R[4, 4], R[4, 7], R[4, 9], R[4, 10], R[4, 11], R[4, 12]),
+            (R[5, 4], R[5, 7], R[5, 9], R[5, 10], R[5, 11], R[5, 12]))
+
+
+@njit(cache=True, nogil=True, forceinline=True, fastmath={"contract"})
+def _rx_row(T, Cj, x):  # type: ignore[no-untyped-def]
+    """T · row j (constants Cj of :func:`_rx_constants`) for its joint variable x."""
+    ca, sa, pa0, pa1, pa2, off = Cj
+    s, c = _sincos(x + off)
+    return _step_rx(T, ca, sa, pa0, pa1, pa2, s, c)
+
+
+# compiled once and inlined by LLVM (forceinline) into the loops and the one-pose kernel,
+# where the constant ``record`` of each call selects its branches: numba's own inlining of
+# it at each call site took most of a first run's compile time
+@njit(cache=True, nogil=True, forceinline=True, fastmath={"contract"})
+def _rx_chain(T, C, q0, q1, q2, q3, q4, q5, rec, i, record):  # type: ignore[no-untyped-def]
+    """T · Π rows(q) · tool for the six rows and the tool (12-tuple) of C = (rows of
+    :func:`_rx_constants`, tool): the pose after the tool as a 12-tuple; with
+    ``record``, each row's axis and origin into rec[:, :, i] and only the position of
+    the tool point (the rotation is that before the tool)."""
+    rows, tl = C
+    T = _rx_row(T, rows[0], q0)
+    if record:
+        _record(rec, 0, i, T)
+    T = _rx_row(T, rows[1], q1)
+    if record:
+        _record(rec, 1, i, T)
+    T = _rx_row(T, rows[2], q2)
+    if record:
+        _record(rec, 2, i, T)
+    T = _rx_row(T, rows[3], q3)
+    if record:
+        _record(rec, 3, i, T)
+    T = _rx_row(T, rows[4], q4)
+    if record:
+        _record(rec, 4, i, T)
+    T = _rx_row(T, rows[5], q5)
+    if record:
+        _record(rec, 5, i, T)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = T
+    t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11 = tl
+    if record:
+        return (r00, r01, r02, r10, r11, r12, r20, r21, r22,
+                r00 * t9 + r01 * t10 + r02 * t11 + px, r10 * t9 + r11 * t10 + r12 * t11 + py,
+                r20 * t9 + r21 * t10 + r22 * t11 + pz)
+    return (r00 * t0 + r01 * t3 + r02 * t6, r00 * t1 + r01 * t4 + r02 * t7,
+            r00 * t2 + r01 * t5 + r02 * t8, r10 * t0 + r11 * t3 + r12 * t6,
+            r10 * t1 + r11 * t4 + r12 * t7, r10 * t2 + r11 * t5 + r12 * t8,
+            r20 * t0 + r21 * t3 + r22 * t6, r20 * t1 + r21 * t4 + r22 * t7,
+            r20 * t2 + r21 * t5 + r22 * t8, r00 * t9 + r01 * t10 + r02 * t11 + px,
+            r10 * t9 + r11 * t10 + r12 * t11 + py, r20 * t9 + r21 * t10 + r22 * t11 + pz)
+
+
+@njit(inline="always")
+def _is_rx6(rows):  # type: ignore[no-untyped-def]
+    """Whether packed rows (6, ROW) are six revolute rows with β = 0 (see fk.packed)."""
+    rx = True
+    for j in range(6):
+        rx = rx and rows[j, 13] == 0.0 and rows[j, 14] != 0.0
+    return rx
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _rx6_block(st, m, qt, C, rec, mode):  # type: ignore[no-untyped-def]
+    """st[:, i] = :func:`_rx_chain` of the start in st[:, i] (12, B) for the joint
+    variables qt[:, i] (6, B), i < m, for the result ``mode`` of :func:`rx6_mdh` (the
+    Jacobian's records of each row's axis and origin into rec (6, 6, B)). Two loops,
+    each vectorised over the poses (a branch in the loop would stop that)."""
+    if (st.shape[1] != BLOCK or qt.shape[1] != BLOCK or rec.shape[1] != 6
+            or rec.shape[2] != BLOCK):  # never: constant widths let LLVM vectorise
+        raise ValueError("block scratch of the wrong width")
+    # ``record`` a value, not a literal, so that numba compiles _rx_chain once: LLVM knows
+    # it in each loop all the same
+    record = mode == RX6_JACOBIAN
+    if record:
+        for i in range(m):
+            _store(st, i, _rx_chain(_load(st, i), C, qt[0, i], qt[1, i], qt[2, i], qt[3, i],
+                                    qt[4, i], qt[5, i], rec, i, record))
+        return
+    for i in range(m):  # poses and points alike
+        _store(st, i, _rx_chain(_load(st, i), C, qt[0, i], qt[1, i], qt[2, i], qt[3, i],
+                                qt[4, i], qt[5, i], rec, i, record))
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
+    """:func:`fk_mdh` (mode :data:`RX6_POSE`), :func:`fk_positions_mdh`
+    (:data:`RX6_POINT`) or :func:`jacobian_mdh` (:data:`RX6_JACOBIAN`) for chains of
+    six revolute rows with β = 0 (rows (R, 6, ROW), every ``rows[..., 13]`` 0 and
+    ``rows[..., 14]`` 1; ends as there), the result in the flat layout ``out`` (N, K)
+    of the mode."""
+    N = q.shape[0]
+    G = N // rows.shape[0]
+    qt = np.empty((6, BLOCK))
+    st = np.empty((12, BLOCK))
+    rec = np.empty((6, 6, BLOCK))
+    pose, jac = mode == RX6_POSE, mode == RX6_JACOBIAN
+    for r in range(rows.shape[0]):
+        C = (_rx_constants(rows[r]), _start12(ends[r, 1]))
+        S = _start12(ends[r, 0])
+        for k0 in range(r * G, (r + 1) * G, BLOCK):
+            m = min(BLOCK, (r + 1) * G - k0)
+            for i in range(m):
+                for j in range(6):
+                    qt[j, i] = q[k0 + i, j]
+                # the start read back per pose: were it a constant in the loop below, the
+                # compiler would compute the parts of the chain that do not depend on q
+                # before it, and round them otherwise than the one-pose path does
+                _store(st, i, S)
+            _rx6_block(st, m, qt, C, rec, mode)
+            for i in range(m):
+                o = out[k0 + i]
+                if pose:
+                    o[0], o[1], o[2], o[3] = st[0, i], st[1, i], st[2, i], st[9, i]
+                    o[4], o[5], o[6], o[7] = st[3, i], st[4, i], st[5, i], st[10, i]
+                    o[8], o[9], o[10], o[11] = st[6, i], st[7, i], st[8, i], st[11, i]
+                    o[12] = o[13] = o[14] = 0.0
+                    o[15] = 1.0
+                elif jac:  # as jacobian_mdh, J[t, j] = o[6 t + j]
+                    ex, ey, ez = st[9, i], st[10, i], st[11, i]
+                    for j in range(6):
+                        zx, zy, zz = rec[j, 0, i], rec[j, 1, i], rec[j, 2, i]
+                        dx, dy, dz = ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i]
+                        o[j] = zy * dz - zz * dy
+                        o[6 + j] = zz * dx - zx * dz
+                        o[12 + j] = zx * dy - zy * dx
+                        o[18 + j], o[24 + j], o[30 + j] = zx, zy, zz
+                else:
+                    o[0], o[1], o[2] = st[9, i], st[10, i], st[11, i]
 
 
 @njit(inline="always", fastmath={"contract"})
@@ -295,6 +469,19 @@ def fk_one_mdh(q, chain, out):  # type: ignore[no-untyped-def]
     12-vectors). The caller allocates ``out``: NumPy's allocation is cheaper than
     boxing an array numba allocated."""
     n = q.shape[0]
+    if n == 6 and _is_rx6(chain):  # as rx6_mdh runs it: the same numbers as a batch
+        C = (_rx_constants(chain[:6]), _start12(chain[7]))
+        # no records (values, not literals, as in _rx6_block); a view of out stands in
+        # for their array
+        none, first = n != 6, n - 6
+        T = _rx_chain(_start12(chain[6]), C, q[0], q[1], q[2], q[3], q[4], q[5],
+                      out.reshape((1, 4, 4)), first, none)
+        out[0, 0], out[0, 1], out[0, 2], out[0, 3] = T[0], T[1], T[2], T[9]
+        out[1, 0], out[1, 1], out[1, 2], out[1, 3] = T[3], T[4], T[5], T[10]
+        out[2, 0], out[2, 1], out[2, 2], out[2, 3] = T[6], T[7], T[8], T[11]
+        out[3, 0] = out[3, 1] = out[3, 2] = 0.0
+        out[3, 3] = 1.0
+        return
     _write_pose(out, _chain_one(q, chain[:n], chain[n]), chain[n + 1])
 
 

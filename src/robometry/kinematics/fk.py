@@ -106,7 +106,9 @@ class PackedChain:
     [base, tool] / [base, flange] as (R, 2, 12); ``q_shape`` = (n,), the shape of one
     configuration; ``one_tool`` / ``one_flange`` (n + 2, ROW): robot 0's rows, base and
     end in one array for :func:`~robometry.kinematics._kernels.fk_one_mdh` (every array
-    argument adds to the per-call cost that dominates one pose)."""
+    argument adds to the per-call cost that dominates one pose); ``rx6``: six revolute
+    rows with β = 0 in every robot, the chains of
+    :func:`~robometry.kinematics._kernels.rx6_mdh`."""
 
     chain: ChainConstants
     rows: FloatArray
@@ -115,6 +117,7 @@ class PackedChain:
     q_shape: tuple[int]
     one_tool: FloatArray
     one_flange: FloatArray
+    rx6: bool
 
 
 def _twelve(T: FloatArray) -> FloatArray:
@@ -142,7 +145,28 @@ def packed(c: ChainConstants) -> PackedChain:
             o[n:, :12] = ends[0]
         return o
 
-    return PackedChain(c, rows, tool, flange, (n,), one(tool), one(flange))
+    rx6 = n == 6 and bool(np.all(rows[..., 13] == 0.0) and np.all(rows[..., 14] != 0.0))
+    return PackedChain(c, rows, tool, flange, (n,), one(tool), one(flange), rx6)
+
+
+def run_chain(c: PackedChain, q: FloatArray, ends: FloatArray, out: FloatArray,
+              result: int, threads: int | None) -> None:
+    """The kernel of ``result`` (``_kernels.RX6_POSE``, ``RX6_POINT`` or
+    ``RX6_JACOBIAN``) for joint variables q (N, n) into ``out`` ((N, 4, 4), (N, 3) or
+    (N, 6, n)), on ``threads`` threads: the six-row register kernel where the chain
+    allows it, else the general one."""
+    t = _threads.thread_count(threads)
+    if c.rx6:
+        flat = out.reshape(len(q), -1)
+
+        def kernel(q: FloatArray, rows: FloatArray, ends: FloatArray, o: FloatArray) -> None:
+            _kernels.rx6_mdh(q, rows, ends, o, result)
+
+        _threads.run_split(kernel, q, c.rows, ends, flat, t)
+        return
+    general = {_kernels.RX6_POSE: _kernels.fk_mdh, _kernels.RX6_POINT: _kernels.fk_positions_mdh,
+               _kernels.RX6_JACOBIAN: _kernels.jacobian_mdh}[result]
+    _threads.run_split(general, q, c.rows, ends, out, t)
 
 
 _CACHE_ATTRIBUTE = "_kinematics_constants"
@@ -233,8 +257,8 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     ends = c.flange if flange else c.tool
     res = output_array(out, (*lead, 3) if positions else (*lead, 4, 4))
     flat = res.reshape(qb.shape[0], *res.shape[len(lead):])
-    kernel = _kernels.fk_positions_mdh if positions else _kernels.fk_mdh
-    _threads.run_split(kernel, qb, c.rows, ends, flat, _threads.thread_count(threads))
+    run_chain(c, qb, ends, flat, _kernels.RX6_POINT if positions else _kernels.RX6_POSE,
+              threads)
     return res
 
 

@@ -28,6 +28,7 @@ from robometry.kinematics.fk import (
     kernel_chain,
     link_frames,
     output_array,
+    run_chain,
 )
 from robometry.robot.description import FRAME_PARAMETERS
 from robometry.robot.description import RobotDescription as RobotModel
@@ -46,8 +47,7 @@ def geometric_jacobian(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     c = kernel_chain(model, qa, kinematic_vectors)
     qb, lead = as_joint_batch(model, qa)
     out = np.empty((qb.shape[0], 6, model.n_joints))
-    _threads.run_split(_kernels.jacobian_mdh, qb, c.rows, c.flange if flange else c.tool, out,
-                       _threads.thread_count(threads))
+    run_chain(c, qb, c.flange if flange else c.tool, out, _kernels.RX6_JACOBIAN, threads)
     return out.reshape(*lead, 6, model.n_joints)
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from robometry.errors import RobometryError
 from robometry.kinematics import _ik_kernels, _kernels, row_variants
-from robometry.kinematics.fk import fk
+from robometry.kinematics.fk import fk, kernel_chain
 from robometry.kinematics.ik import ik_all, ik_solver_kind
 from robometry.kinematics.jacobian import identification_jacobian
 from robometry.robot import RobotModel, load_robot
@@ -76,7 +76,9 @@ def _child_group(model: RobotModel) -> None:
 
 def _kernels_of(model: RobotModel) -> Iterable[Any]:
     """The dispatchers the two groups compile."""
-    yield from (_kernels.fk_one_mdh, _kernels.fk_mdh, _kernels.fk_positions_mdh,
+    batch = ((_kernels.rx6_mdh,) if kernel_chain(model, model.q_min, None).rx6
+             else (_kernels.fk_mdh, _kernels.fk_positions_mdh))
+    yield from (_kernels.fk_one_mdh, *batch,
                 _kernels.gravity_torques_mdh, _kernels.identification_chain,
                 row_variants._positions)
     kind = ik_solver_kind(model)
