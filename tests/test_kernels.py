@@ -94,8 +94,19 @@ def test_six_row_path_matches_the_one_pose_path_bit_for_bit(robot: RobotModel, n
     np.testing.assert_array_equal(J[-1], geometric_jacobian(model, q[-1:])[0])
 
 
+@pytest.mark.parametrize("beta3", [0.0, 0.02], ids=["six-row", "general"])
+def test_empty_batches(robot: RobotModel, beta3: float) -> None:
+    model = robot.with_parameters(beta3=beta3)
+    q = np.zeros((0, 6))
+    assert fk(model, q).shape == (0, 4, 4)
+    assert fk(model, q, positions=True).shape == (0, 3)
+    assert geometric_jacobian(model, q).shape == (0, 6, 6)
+    V = np.repeat(model.kinematic_vector()[None], 2, axis=0)
+    assert fk(model, np.zeros((2, 0, 6)), kinematic_vectors=V).shape == (2, 0, 4, 4)
+
+
 def test_six_row_variants_match_one_model_at_a_time() -> None:
-    # errors of θ, d, a, α only (the study's kinematic errors): every variant keeps β = 0
+    # errors of θ, d, a, α only (the ABB's paper errors): every variant keeps β = 0
     abb = robometry.load_robot("abb-irb1410")
     names = kinematic_parameter_names(abb.n_joints)
     rng = np.random.default_rng(3)

@@ -9,8 +9,9 @@ exactly beforehand, see :mod:`robometry.robot.convert`). Row j of the chain is
 variable adds to d instead: rotation ``M_j · Rz(θ)``, translation ``pA_j + q · M_j e_z``
 (``slide[j]`` true; see :func:`_joint`).
 
-Three paths run the chain. A batch of six revolute rows with β = 0 (every built-in
-robot, nominal or with kinematic errors) runs in :func:`rx6_mdh`: each pose's chain in
+Three paths run the chain. A batch of six revolute rows with β = 0 (the built-in
+robots' nominal models, and their variants with errors of θ, d, a or α; not a model with
+Hayati's β, as identified ones of parallel axes) runs in :func:`rx6_mdh`: each pose's chain in
 registers (a 12-tuple of scalars), vectorised over the poses of a block. Any other
 batch runs joint after joint over blocks of poses held as structure of arrays
 (:func:`_chain_block`), and one pose runs in registers alone (:func:`_chain_one`).
@@ -144,7 +145,7 @@ def _start12(v):  # type: ignore[no-untyped-def]
 # included); B keeps them and the block's joints in L1.
 ROW = 16
 BLOCK = 64
-SMALL = 8  # fewer poses per robot than this run one at a time (see _chain_one)
+SMALL = 8  # block path: fewer poses per robot than this run one at a time (_chain_one)
 
 
 @njit(inline="always")
@@ -255,7 +256,7 @@ def _chain_one(qk, rows, start):  # type: ignore[no-untyped-def]
     return T
 
 
-# --- six revolute rows with β = 0 (every built-in robot, nominal or with errors) -------
+# --- six revolute rows with β = 0 (built-in nominal models; errors of θ, d, a, α) ------
 # The whole chain of a pose in registers and vectorised over the poses of a block: no
 # pose batch stored and reloaded at every joint, as the block path above does (the rows'
 # constants are scalars before the loop, so the compiler keeps them in registers; with
@@ -266,12 +267,12 @@ def _chain_one(qk, rows, start):  # type: ignore[no-untyped-def]
 # from the block path's in its last bit (the built-in nominal models: identical, tested).
 # The one-pose kernel runs this same chain: a batch and its poses one at a time give the
 # same numbers, bit for bit, whatever the slicing or the threads (tested).
-RX6_POSE = 0
-"""Mode of :func:`rx6_mdh`: poses, out (N, 16) = (N, 4, 4) flat."""
-RX6_POINT = 1
-"""Mode of :func:`rx6_mdh`: tool points, out (N, 3)."""
-RX6_JACOBIAN = 2
-"""Mode of :func:`rx6_mdh`: geometric Jacobians, out (N, 36) = (N, 6, 6) flat."""
+RESULT_POSE = 0
+"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): poses, out (N, 16) = (N, 4, 4) flat."""
+RESULT_POINT = 1
+"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): tool points, out (N, 3)."""
+RESULT_JACOBIAN = 2
+"""Result of :func:`rx6_mdh` (``fk.run_chain``): geometric Jacobians, out (N, 36) flat."""
 
 
 @njit(inline="always")
@@ -331,16 +332,16 @@ def _rx_chain(T, C, q0, q1, q2, q3, q4, q5, rec, i, record):  # type: ignore[no-
         _record(rec, 5, i, T)
     r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = T
     t0, t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11 = tl
+    ex = r00 * t9 + r01 * t10 + r02 * t11 + px  # the tool point, as _write_pose has it
+    ey = r10 * t9 + r11 * t10 + r12 * t11 + py
+    ez = r20 * t9 + r21 * t10 + r22 * t11 + pz
     if record:
-        return (r00, r01, r02, r10, r11, r12, r20, r21, r22,
-                r00 * t9 + r01 * t10 + r02 * t11 + px, r10 * t9 + r11 * t10 + r12 * t11 + py,
-                r20 * t9 + r21 * t10 + r22 * t11 + pz)
+        return (r00, r01, r02, r10, r11, r12, r20, r21, r22, ex, ey, ez)
     return (r00 * t0 + r01 * t3 + r02 * t6, r00 * t1 + r01 * t4 + r02 * t7,
             r00 * t2 + r01 * t5 + r02 * t8, r10 * t0 + r11 * t3 + r12 * t6,
             r10 * t1 + r11 * t4 + r12 * t7, r10 * t2 + r11 * t5 + r12 * t8,
             r20 * t0 + r21 * t3 + r22 * t6, r20 * t1 + r21 * t4 + r22 * t7,
-            r20 * t2 + r21 * t5 + r22 * t8, r00 * t9 + r01 * t10 + r02 * t11 + px,
-            r10 * t9 + r11 * t10 + r12 * t11 + py, r20 * t9 + r21 * t10 + r22 * t11 + pz)
+            r20 * t2 + r21 * t5 + r22 * t8, ex, ey, ez)
 
 
 @njit(inline="always")
@@ -363,7 +364,7 @@ def _rx6_block(st, m, qt, C, rec, mode):  # type: ignore[no-untyped-def]
         raise ValueError("block scratch of the wrong width")
     # ``record`` a value, not a literal, so that numba compiles _rx_chain once: LLVM knows
     # it in each loop all the same
-    record = mode == RX6_JACOBIAN
+    record = mode == RESULT_JACOBIAN
     if record:
         for i in range(m):
             _store(st, i, _rx_chain(_load(st, i), C, qt[0, i], qt[1, i], qt[2, i], qt[3, i],
@@ -376,17 +377,18 @@ def _rx6_block(st, m, qt, C, rec, mode):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
 def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
-    """:func:`fk_mdh` (mode :data:`RX6_POSE`), :func:`fk_positions_mdh`
-    (:data:`RX6_POINT`) or :func:`jacobian_mdh` (:data:`RX6_JACOBIAN`) for chains of
+    """:func:`fk_mdh` (mode :data:`RESULT_POSE`), :func:`fk_positions_mdh`
+    (:data:`RESULT_POINT`) or :func:`jacobian_mdh` (:data:`RESULT_JACOBIAN`) for chains of
     six revolute rows with β = 0 (rows (R, 6, ROW), every ``rows[..., 13]`` 0 and
-    ``rows[..., 14]`` 1; ends as there), the result in the flat layout ``out`` (N, K)
-    of the mode."""
+    ``rows[..., 14]`` not; ends as there), the result in the flat layout ``out`` (N, K)
+    of the mode (the caller checks both). Blocks of any size, also below :data:`SMALL`
+    poses per robot."""
     N = q.shape[0]
     G = N // rows.shape[0]
     qt = np.empty((6, BLOCK))
     st = np.empty((12, BLOCK))
     rec = np.empty((6, 6, BLOCK))
-    pose, jac = mode == RX6_POSE, mode == RX6_JACOBIAN
+    pose, jac = mode == RESULT_POSE, mode == RESULT_JACOBIAN
     for r in range(rows.shape[0]):
         C = (_rx_constants(rows[r]), _start12(ends[r, 1]))
         S = _start12(ends[r, 0])
@@ -463,16 +465,18 @@ def fk_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
 def fk_one_mdh(q, chain, out):  # type: ignore[no-untyped-def]
-    """Pose out (4, 4) of one configuration q (n,): the register path of :func:`fk_mdh`
-    without the batch's views (per-call costs dominate one pose), for one robot's
+    """Pose out (4, 4) of one configuration q (n,): the chain of :func:`rx6_mdh` (six
+    revolute rows with β = 0) or of :func:`fk_mdh`'s few-pose path, without the batch's
+    views (per-call costs dominate one pose), for one robot's
     constants in one array ``chain`` (n + 2, ROW) = [rows, base, end] (the last two as
     12-vectors). The caller allocates ``out``: NumPy's allocation is cheaper than
     boxing an array numba allocated."""
     n = q.shape[0]
     if n == 6 and _is_rx6(chain):  # as rx6_mdh runs it: the same numbers as a batch
         C = (_rx_constants(chain[:6]), _start12(chain[7]))
-        # no records (values, not literals, as in _rx6_block); a view of out stands in
-        # for their array
+        # no records: ``none`` is False here (n == 6), so the view of out that stands in
+        # for the records' array is never written; False and 0 as values, not literals, as
+        # in _rx6_block (one compilation of _rx_chain)
         none, first = n != 6, n - 6
         T = _rx_chain(_start12(chain[6]), C, q[0], q[1], q[2], q[3], q[4], q[5],
                       out.reshape((1, 4, 4)), first, none)

@@ -8,6 +8,7 @@ reference for the kernel.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,21 +152,24 @@ def packed(c: ChainConstants) -> PackedChain:
 
 def run_chain(c: PackedChain, q: FloatArray, ends: FloatArray, out: FloatArray,
               result: int, threads: int | None) -> None:
-    """The kernel of ``result`` (``_kernels.RX6_POSE``, ``RX6_POINT`` or
-    ``RX6_JACOBIAN``) for joint variables q (N, n) into ``out`` ((N, 4, 4), (N, 3) or
-    (N, 6, n)), on ``threads`` threads: the six-row register kernel where the chain
-    allows it, else the general one."""
+    """The kernel of ``result`` (``_kernels.RESULT_POSE``, ``RESULT_POINT`` or
+    ``RESULT_JACOBIAN``) for joint variables q (N, n) into ``out`` ((N, 4, 4), (N, 3) or
+    (N, 6, n), C-contiguous), on ``threads`` threads: the six-row register kernel where
+    the chain allows it, else the general one."""
     t = _threads.thread_count(threads)
     if c.rx6:
-        flat = out.reshape(len(q), -1)
+        if not out.flags.c_contiguous:  # never: a reshaped copy would lose the results
+            raise KinematicsError("run_chain needs a C-contiguous result array")
+        flat = out.reshape(len(q), math.prod(out.shape[1:]))
 
         def kernel(q: FloatArray, rows: FloatArray, ends: FloatArray, o: FloatArray) -> None:
             _kernels.rx6_mdh(q, rows, ends, o, result)
 
         _threads.run_split(kernel, q, c.rows, ends, flat, t)
         return
-    general = {_kernels.RX6_POSE: _kernels.fk_mdh, _kernels.RX6_POINT: _kernels.fk_positions_mdh,
-               _kernels.RX6_JACOBIAN: _kernels.jacobian_mdh}[result]
+    general = {_kernels.RESULT_POSE: _kernels.fk_mdh,
+               _kernels.RESULT_POINT: _kernels.fk_positions_mdh,
+               _kernels.RESULT_JACOBIAN: _kernels.jacobian_mdh}[result]
     _threads.run_split(general, q, c.rows, ends, out, t)
 
 
@@ -257,7 +261,7 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     ends = c.flange if flange else c.tool
     res = output_array(out, (*lead, 3) if positions else (*lead, 4, 4))
     flat = res.reshape(qb.shape[0], *res.shape[len(lead):])
-    run_chain(c, qb, ends, flat, _kernels.RX6_POINT if positions else _kernels.RX6_POSE,
+    run_chain(c, qb, ends, flat, _kernels.RESULT_POINT if positions else _kernels.RESULT_POSE,
               threads)
     return res
 

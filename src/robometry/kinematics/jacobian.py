@@ -47,7 +47,7 @@ def geometric_jacobian(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     c = kernel_chain(model, qa, kinematic_vectors)
     qb, lead = as_joint_batch(model, qa)
     out = np.empty((qb.shape[0], 6, model.n_joints))
-    run_chain(c, qb, c.flange if flange else c.tool, out, _kernels.RX6_JACOBIAN, threads)
+    run_chain(c, qb, c.flange if flange else c.tool, out, _kernels.RESULT_JACOBIAN, threads)
     return out.reshape(*lead, 6, model.n_joints)
 
 
