@@ -146,6 +146,7 @@ def _start12(v):  # type: ignore[no-untyped-def]
 ROW = 16
 BLOCK = 64
 SMALL = 8  # block path: fewer poses per robot than this run one at a time (_chain_one)
+ONE_RX6 = 12  # in fk_one_mdh's chain array, the base row's slot flagging a six-row chain
 
 
 @njit(inline="always")
@@ -344,15 +345,6 @@ def _rx_chain(T, C, q0, q1, q2, q3, q4, q5, rec, i, record):  # type: ignore[no-
             r20 * t2 + r21 * t5 + r22 * t8, ex, ey, ez)
 
 
-@njit(inline="always")
-def _is_rx6(rows):  # type: ignore[no-untyped-def]
-    """Whether packed rows (6, ROW) are six revolute rows with β = 0 (see fk.packed)."""
-    rx = True
-    for j in range(6):
-        rx = rx and rows[j, 13] == 0.0 and rows[j, 14] != 0.0
-    return rx
-
-
 @njit(cache=True, nogil=True, fastmath={"contract"})
 def _rx6_block(st, m, qt, C, rec, mode):  # type: ignore[no-untyped-def]
     """st[:, i] = :func:`_rx_chain` of the start in st[:, i] (12, B) for the joint
@@ -380,9 +372,9 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
     """:func:`fk_mdh` (mode :data:`RESULT_POSE`), :func:`fk_positions_mdh`
     (:data:`RESULT_POINT`) or :func:`jacobian_mdh` (:data:`RESULT_JACOBIAN`) for chains of
     six revolute rows with β = 0 (rows (R, 6, ROW), every ``rows[..., 13]`` 0 and
-    ``rows[..., 14]`` not; ends as there), the result in the flat layout ``out`` (N, K)
-    of the mode (the caller checks both). Blocks of any size, also below :data:`SMALL`
-    poses per robot."""
+    ``rows[..., 14]`` not: ``PackedChain.rx6``; ends as there), the result in the flat
+    layout ``out`` (N, K) of the mode (the caller checks both). Blocks of any size, also
+    below :data:`SMALL` poses per robot."""
     N = q.shape[0]
     G = N // rows.shape[0]
     qt = np.empty((6, BLOCK))
@@ -469,10 +461,10 @@ def fk_one_mdh(q, chain, out):  # type: ignore[no-untyped-def]
     revolute rows with β = 0) or of :func:`fk_mdh`'s few-pose path, without the batch's
     views (per-call costs dominate one pose), for one robot's
     constants in one array ``chain`` (n + 2, ROW) = [rows, base, end] (the last two as
-    12-vectors). The caller allocates ``out``: NumPy's allocation is cheaper than
-    boxing an array numba allocated."""
+    12-vectors; ``chain[n, ONE_RX6]`` 1 for the six-row chain). The caller allocates
+    ``out``: NumPy's allocation is cheaper than boxing an array numba allocated."""
     n = q.shape[0]
-    if n == 6 and _is_rx6(chain):  # as rx6_mdh runs it: the same numbers as a batch
+    if chain[n, ONE_RX6] != 0.0:  # as rx6_mdh runs it: the same numbers as a batch
         C = (_rx_constants(chain[:6]), _start12(chain[7]))
         # no records: ``none`` is False here (n == 6), so the view of out that stands in
         # for the records' array is never written; False and 0 as values, not literals, as

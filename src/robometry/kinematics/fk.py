@@ -139,14 +139,16 @@ def packed(c: ChainConstants) -> PackedChain:
     tool = np.ascontiguousarray(np.stack([base, _twelve(c.tool)], 1))
     flange = np.ascontiguousarray(np.stack([base, _twelve(c.flange)], 1))
 
+    rx6 = n == 6 and bool(np.all(rows[..., 13] == 0.0) and np.all(rows[..., 14] != 0.0))
+
     def one(ends: FloatArray) -> FloatArray:
         o = np.zeros((n + 2, _kernels.ROW))
         if R:  # robot 0's; an empty batch of variants has none
             o[:n] = rows[0]
             o[n:, :12] = ends[0]
+            o[n, _kernels.ONE_RX6] = rx6
         return o
 
-    rx6 = n == 6 and bool(np.all(rows[..., 13] == 0.0) and np.all(rows[..., 14] != 0.0))
     return PackedChain(c, rows, tool, flange, (n,), one(tool), one(flange), rx6)
 
 
