@@ -269,11 +269,11 @@ def _chain_one(qk, rows, start):  # type: ignore[no-untyped-def]
 # The one-pose kernel runs this same chain: a batch and its poses one at a time give the
 # same numbers, bit for bit, whatever the slicing or the threads (tested).
 RESULT_POSE = 0
-"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): poses, out (N, 16) = (N, 4, 4) flat."""
+"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): poses, out (N, 4, 4)."""
 RESULT_POINT = 1
-"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): tool points, out (N, 3)."""
+"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): tool points, out (N, 3, 1)."""
 RESULT_JACOBIAN = 2
-"""Result of :func:`rx6_mdh` (``fk.run_chain``): geometric Jacobians, out (N, 36) flat."""
+"""Result of :func:`rx6_mdh` (and ``fk.run_chain``): geometric Jacobians, out (N, 6, 6)."""
 
 
 @njit(inline="always")
@@ -372,8 +372,9 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
     """:func:`fk_mdh` (mode :data:`RESULT_POSE`), :func:`fk_positions_mdh`
     (:data:`RESULT_POINT`) or :func:`jacobian_mdh` (:data:`RESULT_JACOBIAN`) for chains of
     six revolute rows with β = 0 (rows (R, 6, ROW), every ``rows[..., 13]`` 0 and
-    ``rows[..., 14]`` not: ``PackedChain.rx6``; ends as there), the result in the flat
-    layout ``out`` (N, K) of the mode (the caller checks both). Blocks of any size, also
+    ``rows[..., 14]`` not: ``PackedChain.rx6``; ends as there), the result in ``out``
+    (N, 4, 4), (N, 6, 6) or (N, 3, 1) by the mode (the caller checks both; one array
+    type for the three: one compilation). Blocks of any size, also
     below :data:`SMALL` poses per robot."""
     N = q.shape[0]
     G = N // rows.shape[0]
@@ -397,22 +398,34 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
             for i in range(m):
                 o = out[k0 + i]
                 if pose:
-                    o[0], o[1], o[2], o[3] = st[0, i], st[1, i], st[2, i], st[9, i]
-                    o[4], o[5], o[6], o[7] = st[3, i], st[4, i], st[5, i], st[10, i]
-                    o[8], o[9], o[10], o[11] = st[6, i], st[7, i], st[8, i], st[11, i]
-                    o[12] = o[13] = o[14] = 0.0
-                    o[15] = 1.0
-                elif jac:  # as jacobian_mdh, J[t, j] = o[6 t + j]
+                    _put_pose(o, _load(st, i))
+                elif jac:  # as jacobian_mdh
                     ex, ey, ez = st[9, i], st[10, i], st[11, i]
                     for j in range(6):
-                        zx, zy, zz = rec[j, 0, i], rec[j, 1, i], rec[j, 2, i]
-                        dx, dy, dz = ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i]
-                        o[j] = zy * dz - zz * dy
-                        o[6 + j] = zz * dx - zx * dz
-                        o[12 + j] = zx * dy - zy * dx
-                        o[18 + j], o[24 + j], o[30 + j] = zx, zy, zz
+                        _screw(o, j, rec[j, 0, i], rec[j, 1, i], rec[j, 2, i],
+                               ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i])
                 else:
-                    o[0], o[1], o[2] = st[9, i], st[10, i], st[11, i]
+                    o[0, 0], o[1, 0], o[2, 0] = st[9, i], st[10, i], st[11, i]
+
+
+@njit(inline="always")
+def _put_pose(o, T):  # type: ignore[no-untyped-def]
+    """o (4, 4) = the pose T (12-tuple: R row-major, then p) as a homogeneous matrix."""
+    o[0, 0], o[0, 1], o[0, 2], o[0, 3] = T[0], T[1], T[2], T[9]
+    o[1, 0], o[1, 1], o[1, 2], o[1, 3] = T[3], T[4], T[5], T[10]
+    o[2, 0], o[2, 1], o[2, 2], o[2, 3] = T[6], T[7], T[8], T[11]
+    o[3, 0] = o[3, 1] = o[3, 2] = 0.0
+    o[3, 3] = 1.0
+
+
+@njit(inline="always", fastmath={"contract"})
+def _screw(J, col, ux, uy, uz, dx, dy, dz):  # type: ignore[no-untyped-def]
+    """Column col of J (6, P) = [u × d; u]: a rotation about the axis u, d the lever from
+    a point on the axis to the measuring point."""
+    J[0, col] = uy * dz - uz * dy
+    J[1, col] = uz * dx - ux * dz
+    J[2, col] = ux * dy - uy * dx
+    J[3, col], J[4, col], J[5, col] = ux, uy, uz
 
 
 @njit(inline="always", fastmath={"contract"})
@@ -472,11 +485,7 @@ def fk_one_mdh(q, chain, out):  # type: ignore[no-untyped-def]
         none, first = n != 6, n - 6
         T = _rx_chain(_start12(chain[6]), C, q[0], q[1], q[2], q[3], q[4], q[5],
                       out.reshape((1, 4, 4)), first, none)
-        out[0, 0], out[0, 1], out[0, 2], out[0, 3] = T[0], T[1], T[2], T[9]
-        out[1, 0], out[1, 1], out[1, 2], out[1, 3] = T[3], T[4], T[5], T[10]
-        out[2, 0], out[2, 1], out[2, 2], out[2, 3] = T[6], T[7], T[8], T[11]
-        out[3, 0] = out[3, 1] = out[3, 2] = 0.0
-        out[3, 3] = 1.0
+        _put_pose(out, T)
         return
     _write_pose(out, _chain_one(q, chain[:n], chain[n]), chain[n + 1])
 
@@ -527,13 +536,8 @@ def jacobian_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
                         J[0, j], J[1, j], J[2, j] = zx, zy, zz
                         J[3, j] = J[4, j] = J[5, j] = 0.0
                         continue
-                    dx, dy, dz = ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i]
-                    J[0, j] = zy * dz - zz * dy
-                    J[1, j] = zz * dx - zx * dz
-                    J[2, j] = zx * dy - zy * dx
-                    J[3, j] = zx
-                    J[4, j] = zy
-                    J[5, j] = zz
+                    _screw(J, j, zx, zy, zz, ex - rec[j, 3, i], ey - rec[j, 4, i],
+                           ez - rec[j, 5, i])
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
@@ -620,12 +624,8 @@ ID_BLOCK = 32  # poses per block of the identification kernel (≤ BLOCK; its fr
 
 @njit(nogil=True, fastmath={"contract"})
 def _turn(J, k, col, ux, uy, uz, dx, dy, dz):  # type: ignore[no-untyped-def]
-    """Column col of J[k] (6, P) = [u × d; u]: a rotation about the axis u, d the lever
-    from a point on the axis to the measuring point."""
-    J[k, 0, col] = uy * dz - uz * dy
-    J[k, 1, col] = uz * dx - ux * dz
-    J[k, 2, col] = ux * dy - uy * dx
-    J[k, 3, col], J[k, 4, col], J[k, 5, col] = ux, uy, uz
+    """Column col of J[k] (6, P): :func:`_screw`."""
+    _screw(J[k], col, ux, uy, uz, dx, dy, dz)
 
 
 @njit(nogil=True, fastmath={"contract"})

@@ -162,7 +162,7 @@ def run_chain(c: PackedChain, q: FloatArray, ends: FloatArray, out: FloatArray,
     if c.rx6:
         if not out.flags.c_contiguous:  # never: a reshaped copy would lose the results
             raise KinematicsError("run_chain needs a C-contiguous result array")
-        flat = out.reshape(len(q), math.prod(out.shape[1:]))
+        flat = out.reshape(*out.shape[:2], math.prod(out.shape[2:]))  # points: (N, 3, 1)
 
         def kernel(q: FloatArray, rows: FloatArray, ends: FloatArray, o: FloatArray) -> None:
             _kernels.rx6_mdh(q, rows, ends, o, result)
