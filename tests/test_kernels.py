@@ -3,6 +3,8 @@ block and small-batch boundaries, variants, positions only, ``out=`` and threads
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -51,6 +53,29 @@ def test_kernels_match_numpy_chain_at_every_batch_size(robot: RobotModel, n: int
     np.testing.assert_array_equal(fk(model, q[0]), T[0])  # the one-pose path
     np.testing.assert_array_equal(model.fk(q[0]), T[0])  # its method
     np.testing.assert_array_equal(model.fk(q[0], flange=True), fk(model, q, flange=True)[0])
+
+
+def test_one_pose_takes_any_array_form(robot: RobotModel) -> None:
+    # the lean path calls numba's compiled code past its dispatcher for an aligned,
+    # C-contiguous float64 q; read-only, strided, other dtypes, lists: same pose
+    fk_module = sys.modules["robometry.kinematics.fk"]  # the package's fk is the function
+    model = _model(robot)
+    q = random_q(model, 3, seed=5)
+    T = fk(model, q)
+    assert fk_module.one_pose(model, q[1], False) is not None
+    assert fk_module._one_kernel is not None and fk_module._one_kernel is not _kernels.fk_one_mdh
+    frozen = q[1].copy()
+    frozen.flags.writeable = False
+    strided = np.repeat(q[1], 2)[::2]
+    raw = np.zeros(6 * 8 + 1, np.uint8)[1:].view(np.float64)  # unaligned storage
+    raw[:] = q[1]
+    assert not raw.flags.aligned and fk_module.one_pose(model, raw, False) is None
+    for form in (frozen, strided, raw, q[1].tolist()):
+        np.testing.assert_array_equal(model.fk(form), T[1])
+    single = q[1].astype(np.float32)
+    np.testing.assert_array_equal(model.fk(single), fk(model, single.astype(np.float64)[None])[0])
+    with pytest.raises(KinematicsError, match="must have length 6"):
+        model.fk(q[1, :5])
 
 
 def _rx6_model(robot: RobotModel) -> RobotModel:

@@ -9,6 +9,7 @@ reference for the kernel.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -209,17 +210,46 @@ def output_array(out: FloatArray | None, shape: tuple[int, ...]) -> FloatArray:
     return out
 
 
+_OneKernel = Callable[[FloatArray, FloatArray, FloatArray], None]
+_one_kernel: _OneKernel | None = None
+
+
+def _one_entry(q: FloatArray, chain: FloatArray, out: FloatArray) -> _OneKernel:
+    """:func:`~robometry.kinematics._kernels.fk_one_mdh`'s compiled code for the arrays of
+    :func:`one_pose` (float64, C-contiguous, aligned), to be called past numba's
+    dispatcher: matching the arguments' types there costs about a third of a one-pose
+    call, and one_pose has checked them already. Compiled (or loaded from the cache) by
+    a first call through the dispatcher with these arrays; the dispatcher itself where
+    numba keeps no such entry."""
+    global _one_kernel
+    kernel = _kernels.fk_one_mdh
+    kernel(q.copy(), chain, out)  # a copy: mutable, as the type looked up below
+    types = tuple(kernel.typeof_pyval(x) for x in (np.zeros(1), chain, out))
+    compiled = kernel.overloads.get(types)
+    entry: _OneKernel = getattr(compiled, "entry_point", kernel)
+    _one_kernel = entry
+    return entry
+
+
 def one_pose(model: RobotModel, q: FloatArray, flange: bool) -> FloatArray | None:
-    """The pose (4, 4) [m] of one configuration q (n,) given as a C-contiguous float64
-    array, by the lean path of :func:`fk` (cached constants, no batch bookkeeping: the
-    per-call costs dominate one pose); None for any other q."""
+    """The pose (4, 4) [m] of one configuration q (n,) given as an aligned, C-contiguous
+    float64 array, by the lean path of :func:`fk` (cached constants, no batch
+    bookkeeping, numba's compiled code called directly: the per-call costs dominate one
+    pose); None for any other q."""
     c: PackedChain | None = getattr(model, _CACHE_ATTRIBUTE, None)
     if c is None:
         c = _cached(model)
-    if q.shape != c.q_shape or q.dtype is not _F64 or not q.flags.c_contiguous:
+    if q.shape != c.q_shape or q.dtype is not _F64:
+        return None
+    flags = q.flags
+    if not (flags.c_contiguous and flags.aligned):
         return None
     pose = np.empty((4, 4))
-    _kernels.fk_one_mdh(q, c.one_flange if flange else c.one_tool, pose)
+    chain = c.one_flange if flange else c.one_tool
+    if _one_kernel is None:
+        _one_entry(q, chain, pose)
+    else:  # q only read: a read-only q is fine for the mutable array type compiled
+        _one_kernel(q, chain, pose)
     return pose
 
 
