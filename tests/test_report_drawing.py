@@ -8,6 +8,7 @@ import base64
 import filecmp
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import time
@@ -73,6 +74,59 @@ def test_the_helper_is_gone_when_the_drawer_closes() -> None:
         proc = drawer._helper.proc
         assert proc.poll() is None
     assert proc.poll() is not None
+
+
+def _twin_pid(drawer: FigureDrawer) -> int:
+    """The pid of the helper's twin, once the helper has imported matplotlib and forked
+    it (Linux: the kernel lists a process's children)."""
+    assert drawer._helper is not None
+    pid = drawer._helper.proc.pid
+    children = Path(f"/proc/{pid}/task/{pid}/children")
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline:
+        found = children.read_text().split()
+        if found:
+            return int(found[0])
+        time.sleep(0.05)
+    raise AssertionError("the helper forked no twin")
+
+
+linux_only = pytest.mark.skipif(not Path("/proc/self/task").is_dir(),
+                                reason="reads a process's children from /proc")
+
+
+@linux_only
+def test_the_helper_draws_with_its_twin_and_a_dead_twin_costs_no_figure() -> None:
+    with FigureDrawer(helper=True) as drawer:
+        assert drawer._helper is not None and len(drawer._helper.slots) == drawing.HELPER_SLOTS
+        twin = _twin_pid(drawer)
+        os.kill(twin, signal.SIGKILL)
+        for key, job in JOBS.items():
+            drawer.submit(key, job)
+        got = drawer.results()
+        assert drawer.delivered == set(JOBS)  # the helper drew both, none fell back here
+    assert got == {key: draw(job) for key, job in JOBS.items()}
+
+
+@linux_only
+def test_the_twin_ends_with_the_drawer() -> None:
+    with FigureDrawer(helper=True) as drawer:
+        twin = _twin_pid(drawer)
+        drawer.submit("ecdf", JOBS["ecdf"])
+        drawer.results()
+    deadline = time.monotonic() + 30.0
+    while not _ended(twin) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _ended(twin)
+
+
+def _ended(pid: int) -> bool:
+    """Whether process ``pid`` has ended (gone, or a zombie its new parent has not yet
+    reaped)."""
+    try:
+        return "State:\tZ" in Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return True
 
 
 def test_no_helper_on_one_core_or_when_asked_for_one_thread(

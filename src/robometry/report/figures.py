@@ -227,7 +227,9 @@ def histogram(samples: dict[str, np.ndarray], xlabel: str, title: str,
     axes, never over the data."""
     fig, ax = _with_key_right()
     for name, s in samples.items():
-        ax.hist(s, bins=40, alpha=0.8 if len(samples) == 1 else 0.55, label=name)
+        # one filled outline per sample, not one patch per bar: the same picture
+        ax.hist(s, bins=40, histtype="stepfilled", alpha=0.8 if len(samples) == 1 else 0.55,
+                label=name)
     if marker is not None:
         ax.axvline(marker, color="k", ls="--", lw=1, label=marker_label)
     ax.set_xlabel(xlabel)
