@@ -16,13 +16,19 @@ registers (a 12-tuple of scalars), vectorised over the poses of a block. Any oth
 batch runs joint after joint over blocks of poses held as structure of arrays
 (:func:`_chain_block`), and one pose runs in registers alone (:func:`_chain_one`).
 sin/cos come from an inlined branch-free polynomial (:func:`_sincos`), about 5×
-cheaper than libm's calls and vectorisable where a loop allows.
+cheaper than libm's calls and vectorisable where a loop allows. A large result is
+written at memory speed (a pose's 128 bytes take about as long as its chain): the
+kernels ask for each block's result lines (:func:`_prefetch_result`) before its chain
+runs, so that they arrive meanwhile instead of stalling the stores.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 # Cody–Waite split of π/2: the first part has 33 significant bits so n·PIO2_1 is exact.
 _TWO_OVER_PI = 6.36619772367581382433e-01
@@ -42,6 +48,39 @@ _C3 = 2.48015872894767294178e-05
 _C4 = -2.75573143513906633035e-07
 _C5 = 2.08757232129817482790e-09
 _C6 = -1.13596475577881948265e-11
+
+
+@intrinsic
+def _prefetch_write(typingctx, flat, index):  # type: ignore[no-untyped-def]
+    """Hint that the cache line of flat[index] (a 1-D float64 array) is about to be
+    written: LLVM's write prefetch (``prefetchw`` on x86), a no-op where the target has
+    none. A result written while its lines are still in memory stalls the stores; asked
+    for before the poses' chain runs, the lines are in the cache when it is written."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        address = builder.bitcast(builder.gep(array.data, [args[1]]),
+                                  ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        prefetch = cgutils.get_or_insert_function(  # type: ignore[no-untyped-call]
+            builder.module, ir.FunctionType(ir.VoidType(), [address.type, i32, i32, i32]),
+            "llvm.prefetch.p0")
+        builder.call(prefetch, [address, i32(1), i32(3), i32(1)])  # write, keep, data
+        return context.get_dummy_value()
+
+    return types.void(flat, index), codegen
+
+
+@njit(inline="always")
+def _prefetch_result(flat, size, k):  # type: ignore[no-untyped-def]
+    """Write prefetches of pose k's result, ``size`` entries in ``flat`` (a pose of 16
+    or 36 entries spans two or five lines of 64 bytes). Asked for in the loop that reads
+    a block's joint values: its lines then arrive while the block's chain runs (one
+    loop of prefetches alone stalls on them)."""
+    b = size * k
+    for t in range(0, size, 8):  # (mypy reads the intrinsic's typing signature)
+        _prefetch_write(flat, b + t)  # type: ignore[call-arg]
+    _prefetch_write(flat, b + size - 1)  # type: ignore[call-arg]
 
 
 @njit(inline="always", fastmath={"contract"})
@@ -199,14 +238,17 @@ def _turn_m_block(st, m, x, off, m9, pa0, pa1, pa2):  # type: ignore[no-untyped-
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _chain_block(q, k0, m, rows, start, qt, st, rec):  # type: ignore[no-untyped-def]
+def _chain_block(q, k0, m, rows, start, qt, st, rec, flat, size):  # type: ignore[no-untyped-def]
     """Poses st (12, B) = start · Π rows(q) of poses k0 … k0 + m − 1 of q (N, n); with
     ``rec`` of shape (n, 6, B), also each joint's axis z_j and origin o_j, with
-    (n, 12, B) each joint's whole frame (as st)."""
+    (n, 12, B) each joint's whole frame (as st). ``size`` > 0: the result of pose k,
+    entries size·k … in ``flat``, is prefetched (:func:`_prefetch_result`)."""
     n = q.shape[1]
     for i in range(m):
         for j in range(n):
             qt[j, i] = q[k0 + i, j]
+        if size > 0:
+            _prefetch_result(flat, size, k0 + i)
     for t in range(12):
         v = start[t]
         for i in range(m):
@@ -382,6 +424,8 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
     st = np.empty((12, BLOCK))
     rec = np.empty((6, 6, BLOCK))
     pose, jac = mode == RESULT_POSE, mode == RESULT_JACOBIAN
+    flat = out.reshape((out.size,))
+    size = out.shape[1] * out.shape[2]  # entries per pose
     for r in range(rows.shape[0]):
         C = (_rx_constants(rows[r]), _start12(ends[r, 1]))
         S = _start12(ends[r, 0])
@@ -390,6 +434,8 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
             for i in range(m):
                 for j in range(6):
                     qt[j, i] = q[k0 + i, j]
+                if pose or jac:
+                    _prefetch_result(flat, size, k0 + i)
                 # the start read back per pose: were it a constant in the loop below, the
                 # compiler would compute the parts of the chain that do not depend on q
                 # before it, and round them otherwise than the one-pose path does
@@ -460,10 +506,11 @@ def fk_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
     qt = np.empty((n, BLOCK))
     st = np.empty((12, BLOCK))
     rec = np.empty((0, 6, BLOCK))
+    flat = out.reshape((out.size,))
     for r in range(rows.shape[0]):
         for k0 in range(r * G, (r + 1) * G, BLOCK):
             m = min(BLOCK, (r + 1) * G - k0)
-            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec)
+            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec, flat, 16)
             for i in range(m):
                 _write_pose(out[k0 + i], _load(st, i), ends[r, 1])
 
@@ -502,7 +549,8 @@ def fk_positions_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
         tl = ends[r, 1]
         for k0 in range(r * G, (r + 1) * G, BLOCK):
             m = min(BLOCK, (r + 1) * G - k0)
-            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec)
+            # 24 bytes a pose: not worth a prefetch each (size 0: none)
+            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec, np.empty(0), 0)
             for i in range(m):
                 for row in range(3):
                     out[k0 + i, row] = (st[3 * row, i] * tl[9] + st[3 * row + 1, i] * tl[10]
@@ -520,11 +568,12 @@ def jacobian_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
     qt = np.empty((n, BLOCK))
     st = np.empty((12, BLOCK))
     rec = np.empty((n, 6, BLOCK))
+    flat = out.reshape((out.size,))
     for r in range(rows.shape[0]):
         tl = ends[r, 1]
         for k0 in range(r * G, (r + 1) * G, BLOCK):
             m = min(BLOCK, (r + 1) * G - k0)
-            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec)
+            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec, flat, 6 * n)
             for i in range(m):
                 ex = st[0, i] * tl[9] + st[1, i] * tl[10] + st[2, i] * tl[11] + st[9, i]
                 ey = st[3, i] * tl[9] + st[4, i] * tl[10] + st[5, i] * tl[11] + st[10, i]
@@ -653,6 +702,7 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
     the base origin) and of the tool's (axes in F_n; the rotations through p)."""
     N, n = q.shape
     B = ID_BLOCK
+    flat = out.reshape((out.size,))
     qt = np.empty((n, B))
     st = np.empty((12, BLOCK))
     fr = np.empty((n + 1, 12, B))  # F_0 (the base) … F_n
@@ -662,7 +712,7 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
             fr[0, t, i] = start[t]
     for k0 in range(0, N, B):
         m = min(B, N - k0)
-        _chain_block(q, k0, m, rows, start, qt, st, fr[1:])
+        _chain_block(q, k0, m, rows, start, qt, st, fr[1:], flat, 6 * out.shape[2])
         last = fr[n]
         for i in range(m):
             k = k0 + i
