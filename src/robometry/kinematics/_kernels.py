@@ -27,7 +27,6 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
-from numba.core import cgutils
 from numba.extending import intrinsic
 
 # Cody–Waite split of π/2: the first part has 33 significant bits so n·PIO2_1 is exact.
@@ -62,9 +61,10 @@ def _prefetch_write(typingctx, flat, index):  # type: ignore[no-untyped-def]
         address = builder.bitcast(builder.gep(array.data, [args[1]]),
                                   ir.IntType(8).as_pointer())
         i32 = ir.IntType(32)
-        prefetch = cgutils.get_or_insert_function(  # type: ignore[no-untyped-call]
-            builder.module, ir.FunctionType(ir.VoidType(), [address.type, i32, i32, i32]),
-            "llvm.prefetch.p0")
+        # the name mangled for the pointer type (p0i8 with typed pointers, p0 without)
+        prefetch = builder.module.declare_intrinsic(
+            "llvm.prefetch", [address.type],
+            ir.FunctionType(ir.VoidType(), [address.type, i32, i32, i32]))
         builder.call(prefetch, [address, i32(1), i32(3), i32(1)])  # write, keep, data
         return context.get_dummy_value()
 
