@@ -44,7 +44,8 @@ STEPS = ("plan", "sensitivity", "monte carlo", "workspace map", "design", "valid
          "global sensitivity")
 """The study's steps; each draws from its own generator spawned from the seed in this
 order (a step added at the end leaves the others' numbers as they were). They run in
-this order but for the workspace map, which runs right after the plan."""
+this order but for the workspace map and the choice of the design's points from it,
+which run right after the plan."""
 PAPER_VALIDATION_LOAD_KG = 4.23
 """Test load of the paper's arc experiment (Sec. 5.4), on a 5 kg robot."""
 
@@ -126,6 +127,21 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
                          payload=load, executor=executor, parameters=params)
     patterns = map_patterns(wmap, model)
     made("workspace map", workspace=wmap, patterns=patterns)
+    # the design's points come from the map alone (and draw nothing): chosen now, the
+    # plan's figure, which shows them, is drawn while the tests below run
+    design = greedy_detectability(wmap, cfg.study.design_points, threshold)
+    designed = TestPlan(model.name, tuple(f"D{i + 1}" for i in range(len(design.indices))),
+                        model.fk(design.q), design.q, "as designed", model.tool.copy(),
+                        {"kind": "designed", "criterion": "greedy max-min detectability"})
+    d_design = d_optimal = None
+    if errors.kinematic:
+        d_design = greedy_d_optimal(model, wmap, errors.kinematic, cfg.study.design_points,
+                                    threshold, executor=executor)
+        d_optimal = TestPlan(model.name, tuple(f"O{i + 1}" for i in range(len(d_design.indices))),
+                             model.fk(d_design.q), d_design.q, "as designed", model.tool.copy(),
+                             {"kind": "designed", "criterion": "greedy D-optimal"})
+    made("design points", designed=designed, d_optimal=d_optimal, design=design,
+         d_design=d_design)
 
     step("sensitivity")
     sens = sensitivity(model, plan.poses, errors, rng["sensitivity"], point_names=plan.names,
@@ -143,17 +159,6 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
     made("monte carlo", monte_carlo=mc)
 
     step("design")
-    design = greedy_detectability(wmap, cfg.study.design_points, threshold)
-    designed = TestPlan(model.name, tuple(f"D{i + 1}" for i in range(len(design.indices))),
-                        model.fk(design.q), design.q, "as designed", model.tool.copy(),
-                        {"kind": "designed", "criterion": "greedy max-min detectability"})
-    d_design = d_optimal = None
-    if errors.kinematic:
-        d_design = greedy_d_optimal(model, wmap, errors.kinematic, cfg.study.design_points,
-                                    threshold, executor=executor)
-        d_optimal = TestPlan(model.name, tuple(f"O{i + 1}" for i in range(len(d_design.indices))),
-                             model.fk(d_design.q), d_design.q, "as designed", model.tool.copy(),
-                             {"kind": "designed", "criterion": "greedy D-optimal"})
     mats = [_accuracy_matrix(sens)]
     others = [arc, designed] + ([] if d_optimal is None else [d_optimal])
     accuracy_only = replace(errors, repeatability=None)
@@ -182,8 +187,7 @@ def run_study(cfg: StudyConfig, progress: Callable[[str], None] | None = None, *
     comparison = compare_point_sets(set_names, mats, all_params, threshold,
                                     beyond_choice(wmap, threshold))
 
-    made("design", designed=designed, d_optimal=d_optimal, design=design, d_design=d_design,
-         comparison=comparison)
+    made("design", comparison=comparison)
 
     step("validation")
     validation = None
