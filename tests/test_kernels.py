@@ -3,6 +3,9 @@ block and small-batch boundaries, variants, positions only, ``out=`` and threads
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import sys
 
 import numpy as np
@@ -343,3 +346,26 @@ def reference_identification_jacobian(model: RobotModel, q: np.ndarray) -> np.nd
     J = np.stack([cols[name] for name in model.parameter_names], axis=-1)
     return J.reshape(*lead, 6, len(model.parameter_names))
 
+
+
+def test_the_kernels_run_with_numba_switched_off() -> None:
+    # NUMBA_DISABLE_JIT=1 (debugging a kernel in Python): the same numbers, to round-off
+    script = (
+        "import json, numpy as np, robometry\n"
+        "from robometry.kinematics import fk, geometric_jacobian, identification_jacobian\n"
+        "m = robometry.load_robot('ur5')\n"
+        "q = np.linspace(-1.0, 1.0, 60).reshape(10, 6)\n"
+        "print(json.dumps([m.fk(q[0]).tolist(), fk(m, q).tolist(),\n"
+        "                  geometric_jacobian(m, q).tolist(),\n"
+        "                  identification_jacobian(m, q[:3]).tolist()]))\n")
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    one, poses, J, Jid = (np.array(x) for x in json.loads(run.stdout))
+    m = robometry.load_robot("ur5")
+    q = np.linspace(-1.0, 1.0, 60).reshape(10, 6)
+    np.testing.assert_allclose(one, m.fk(q[0]), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(poses, fk(m, q), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(J, geometric_jacobian(m, q), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(Jid, identification_jacobian(m, q[:3]), rtol=0, atol=1e-13)

@@ -120,6 +120,20 @@ def test_the_twin_ends_with_the_drawer() -> None:
     assert _ended(twin)
 
 
+@linux_only
+def test_the_twin_ends_with_the_helper_even_mid_figure() -> None:
+    # a twin stuck in a figure reads no end of its jobs: it ends with its parent
+    with FigureDrawer(helper=True) as drawer:
+        twin = _twin_pid(drawer)
+        os.kill(twin, signal.SIGSTOP)  # stands in for a figure that never ends
+        assert drawer._helper is not None
+        drawer._helper.proc.kill()
+        deadline = time.monotonic() + 30.0
+        while not _ended(twin) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _ended(twin)
+
+
 def _ended(pid: int) -> bool:
     """Whether process ``pid`` has ended (gone, or a zombie its new parent has not yet
     reaped)."""

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
+from numba.core import config as numba_config
 from numba.extending import intrinsic
 
 # Cody–Waite split of π/2: the first part has 33 significant bits so n·PIO2_1 is exact.
@@ -50,7 +51,7 @@ _C6 = -1.13596475577881948265e-11
 
 
 @intrinsic
-def _prefetch_write(typingctx, flat, index):  # type: ignore[no-untyped-def]
+def _prefetch_intrinsic(typingctx, flat, index):  # type: ignore[no-untyped-def]
     """Hint that the cache line of flat[index] (a 1-D float64 array) is about to be
     written: LLVM's write prefetch (``prefetchw`` on x86), a no-op where the target has
     none. A result written while its lines are still in memory stalls the stores; asked
@@ -69,6 +70,14 @@ def _prefetch_write(typingctx, flat, index):  # type: ignore[no-untyped-def]
         return context.get_dummy_value()
 
     return types.void(flat, index), codegen
+
+
+def _no_prefetch(flat: object, index: int) -> None:
+    """Python stands in for the hint where numba's JIT is switched off."""
+
+
+_prefetch_write = (_no_prefetch if getattr(numba_config, "DISABLE_JIT", False)
+                   else _prefetch_intrinsic)
 
 
 @njit(inline="always")
@@ -545,12 +554,12 @@ def fk_positions_mdh(q, rows, ends, out):  # type: ignore[no-untyped-def]
     qt = np.empty((n, BLOCK))
     st = np.empty((12, BLOCK))
     rec = np.empty((0, 6, BLOCK))
+    none = np.empty(0)  # 24 bytes a pose: not worth a prefetch each (size 0: none)
     for r in range(rows.shape[0]):
         tl = ends[r, 1]
         for k0 in range(r * G, (r + 1) * G, BLOCK):
             m = min(BLOCK, (r + 1) * G - k0)
-            # 24 bytes a pose: not worth a prefetch each (size 0: none)
-            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec, np.empty(0), 0)
+            _chain_block(q, k0, m, rows[r], ends[r, 0], qt, st, rec, none, 0)
             for i in range(m):
                 for row in range(3):
                     out[k0 + i, row] = (st[3 * row, i] * tl[9] + st[3 * row + 1, i] * tl[10]

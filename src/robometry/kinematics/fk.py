@@ -224,9 +224,11 @@ def _one_entry(q: FloatArray, chain: FloatArray, out: FloatArray) -> _OneKernel:
     global _one_kernel
     kernel = _kernels.fk_one_mdh
     kernel(q.copy(), chain, out)  # a copy: mutable, as the type looked up below
-    types = tuple(kernel.typeof_pyval(x) for x in (np.zeros(1), chain, out))
-    compiled = kernel.overloads.get(types)
-    entry: _OneKernel = getattr(compiled, "entry_point", kernel)
+    try:
+        types = tuple(kernel.typeof_pyval(x) for x in (np.zeros(1), chain, out))
+        entry: _OneKernel = getattr(kernel.overloads.get(types), "entry_point", kernel)
+    except AttributeError:  # no dispatcher: numba's JIT switched off (NUMBA_DISABLE_JIT)
+        entry = kernel
     _one_kernel = entry
     return entry
 
@@ -248,7 +250,8 @@ def one_pose(model: RobotModel, q: FloatArray, flange: bool) -> FloatArray | Non
     chain = c.one_flange if flange else c.one_tool
     if _one_kernel is None:
         _one_entry(q, chain, pose)
-    else:  # q only read: a read-only q is fine for the mutable array type compiled
+    else:  # q only read: a read-only q is fine for the mutable array type compiled (the
+        # entry checks nothing: the checks above, against this model's shape, are all)
         _one_kernel(q, chain, pose)
     return pose
 

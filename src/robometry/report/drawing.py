@@ -157,6 +157,8 @@ class FigureDrawer:
         with self._lock:
             helper, self._helper = self._helper, None
             self._pending.clear()
+            for slot in helper.slots if helper is not None else ():
+                slot.alive, slot.busy = False, None  # a late answer is not taken
         if helper is not None:
             for slot in helper.slots:
                 slot.outbox.put(None)
@@ -258,7 +260,7 @@ def _start_child(slots: int) -> tuple[subprocess.Popen[bytes],
     answers from it: descriptors of their own, so that whatever a library prints in the
     child cannot mix with them); None where it cannot start (a frozen application has
     no ``python -m``; no descriptors to hand over on Windows)."""
-    if getattr(sys, "frozen", False):
+    if getattr(sys, "frozen", False) or os.name == "nt":
         return None
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
     ours: list[int] = []
@@ -294,10 +296,14 @@ def _serve(fds: list[int]) -> None:
 
     pairs = [(fds[k], fds[k + 1]) for k in range(0, len(fds), 2)]
     mine, twin = pairs[0], False
+    if len(pairs) > 1 and hasattr(signal, "SIGCHLD"):
+        signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # a twin that ends is reaped at once
+    parent = os.getpid()
     for pair in pairs[1:]:
         with contextlib.suppress(OSError):  # no twin: its pair is closed below
             twin = hasattr(os, "fork") and os.fork() == 0
         if twin:  # this pair only
+            _end_with(parent)
             mine = pair
             break
     for pair in pairs:
@@ -309,6 +315,20 @@ def _serve(fds: list[int]) -> None:
     finally:
         if twin:
             os._exit(0)  # nothing of the child's own exit to run twice
+
+
+def _end_with(parent: int) -> None:
+    """The twin ends when the child that forked it does, killed by the command or not
+    (Linux: the kernel's parent-death signal; elsewhere the twin ends when its jobs' pipe
+    closes, after the figure it draws)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(Exception):  # no prctl: as elsewhere
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the child ended before the signal was asked for
+        os._exit(0)
 
 
 def _draw_jobs(jobs: IO[bytes], answers: IO[bytes]) -> None:
