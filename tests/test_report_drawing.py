@@ -125,6 +125,11 @@ def test_the_twin_ends_with_the_helper_even_mid_figure() -> None:
     # a twin stuck in a figure reads no end of its jobs: it ends with its parent
     with FigureDrawer(helper=True) as drawer:
         twin = _twin_pid(drawer)
+        for key, job in JOBS.items():  # one each: the twin is past its start-up then
+            drawer.submit(key, job)
+        deadline = time.monotonic() + 120.0
+        while drawer.delivered != set(JOBS) and time.monotonic() < deadline:
+            time.sleep(0.05)
         os.kill(twin, signal.SIGSTOP)  # stands in for a figure that never ends
         assert drawer._helper is not None
         drawer._helper.proc.kill()
