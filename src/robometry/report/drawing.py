@@ -20,8 +20,9 @@ The child is only a help. Where it cannot start, dies, fails on a figure, or has
 delivered every figure :data:`HELPER_TIMEOUT_S` after they are asked for, this process
 draws the figures it did not get (a failure of the figure's own code is then raised
 here, as without the child; a figure that a dead twin owed goes to the other drawer);
-the child is killed when the drawer is closed, also on an interrupt, and its twin ends
-when its pipe of jobs closes. A drawer serves one report.
+the child is killed when the drawer is closed, also on an interrupt, and its twin with
+it (Linux: the parent-death signal; elsewhere when its pipe of jobs closes, after the
+figure it draws). A drawer serves one report.
 """
 
 from __future__ import annotations
@@ -153,7 +154,7 @@ class FigureDrawer:
 
     def close(self) -> None:
         """Stop the child and its twin (the child killed: nothing it holds is worth
-        waiting for; the twin ends when its pipe of jobs closes)."""
+        waiting for; the twin ends with it, see :func:`_end_with`)."""
         with self._lock:
             helper, self._helper = self._helper, None
             self._pending.clear()
