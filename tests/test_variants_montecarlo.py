@@ -12,7 +12,7 @@ from robometry.iso9283.evaluate import evaluate_pose_arrays
 from robometry.kinematics import geometric_jacobian
 from robometry.kinematics.fk import fk
 from robometry.robot.model import RobotModel
-from robometry.simulation.errors import load_errors
+from robometry.simulation.errors import JointRepeatability, load_errors
 from robometry.simulation.virtual_robot import VirtualRobot
 from robometry.spatial import abc_from_rot
 from robometry.stiffness import Payload, deflected, gravity_torques
@@ -98,3 +98,13 @@ def test_combined_monte_carlo_draws_each_robot_s_load() -> None:
         np.testing.assert_allclose(result.AP_P[r], np.linalg.norm(T[:, :3, 3] - T_cmd[:, :3, 3],
                                                                   axis=-1), rtol=1e-9)
     assert np.ptp(result.AP_P[:, 0]) > 1e-7  # the loads make the robots differ
+
+
+def test_joint_repeatability_draws_are_numpys_normal_bit_for_bit() -> None:
+    rep = JointRepeatability(np.array([1e-5, -2e-5, 0.0, 3e-5, 1e-4, -1e-6]),
+                             np.array([1e-4, 2e-4, 3e-4, 1e-4, 5e-5, 2e-4]))
+    for shape in [(), (7,), (3, 5, 30)]:
+        got = rep.sample(np.random.default_rng(11), shape)
+        want = np.random.default_rng(11).normal(rep.mean_rad, rep.std_rad, size=(*shape, 6))
+        assert got.shape == (*shape, 6)
+        assert np.array_equal(got, want)

@@ -30,6 +30,10 @@ from numba import njit, types
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
+from robometry.kinematics._blas_tables import load_blas_tables
+
+load_blas_tables()  # before numba's first dispatch, which checks for them
+
 # Cody–Waite split of π/2: the first part has 33 significant bits so n·PIO2_1 is exact.
 _TWO_OVER_PI = 6.36619772367581382433e-01
 _PIO2_1 = 1.57079632673412561417e00

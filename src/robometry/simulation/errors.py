@@ -43,8 +43,13 @@ class JointRepeatability:
     std_rad: FloatArray
 
     def sample(self, rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
-        """Joint errors of shape (*shape, n) [rad]."""
-        return rng.normal(self.mean_rad, self.std_rad, size=(*shape, len(self.std_rad)))
+        """Joint errors of shape (*shape, n) [rad]: the draws of ``rng.normal(mean, std,
+        size)``, bit for bit (it computes mean + std · z from the same standard normal
+        z), at about half its cost (no broadcast of mean and std per draw)."""
+        eps = rng.standard_normal((*shape, len(self.std_rad)))
+        eps *= self.std_rad
+        eps += self.mean_rad
+        return eps
 
 
 @dataclass(frozen=True)
