@@ -5,6 +5,7 @@ from its summary, which is the command's own help."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -72,6 +73,29 @@ def test_the_program_keeps_exit_status_and_error_messages() -> None:
     assert bad.returncode == 2
     assert "error:" in bad.stderr and "no-such-robot" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_the_quick_exit_runs_atexit_flushes_and_waits_for_threads() -> None:
+    # run() skips the modules' teardown (os._exit), not what a normal exit does
+    probe = ("import atexit, sys, threading, time\n"
+             "from robometry.cli import run\n"
+             "atexit.register(lambda: print('atexit ran'))\n"
+             "def late():\n"
+             "    time.sleep(0.3)\n"
+             "    print('thread done', flush=True)\n"
+             "if sys.argv[1] == 'thread':\n"
+             "    threading.Thread(target=late).start()\n"
+             "sys.argv = ['robometry', '--version']\n"
+             "print('x' * 100000, end='')  # a full buffer, written at the exit\n"
+             "run()\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # buffered
+    for mode in ("plain", "thread"):
+        out = subprocess.run([sys.executable, "-c", probe, mode], capture_output=True,
+                             text=True, env=env)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.startswith("x" * 100000 + "robometry ")
+        assert out.stdout.rstrip().endswith("atexit ran")
+        assert ("thread done" in out.stdout) == (mode == "thread")
 
 
 def test_a_commands_help_loads_no_numerical_library() -> None:

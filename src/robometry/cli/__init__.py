@@ -131,13 +131,44 @@ def run() -> None:
     """The program ``robometry`` (console script and ``python -m robometry``): :func:`main`,
     then a quick exit. The interpreter's last garbage collection walks every object the
     run made (NumPy, numba's compiled kernels, matplotlib: about 0.5 s), only for the OS
-    to free the memory anyway; objects are frozen out of it instead. atexit handlers
-    and the flushing of streams still run, and every output is closed before this."""
+    to free the memory anyway; objects are frozen out of it instead, and the teardown of
+    every imported module (about 0.06 s) is skipped (:func:`_quick_exit`). atexit
+    handlers and the flushing of streams still run, and every output is closed before
+    this."""
     try:
         main()
+    except SystemExit as exc:
+        code = exc.code
+    else:
+        code = 0
     finally:
         gc.disable()
         gc.freeze()
+    if code is None or isinstance(code, int):
+        _quick_exit(code or 0)
+    sys.exit(code)  # a message for stderr: the interpreter prints it
+
+
+def _quick_exit(code: int) -> None:
+    """End the process with status ``code`` as the interpreter would — atexit handlers
+    run, standard streams flushed (a failed flush: status 120, as Python's) — without
+    tearing down every module. Where another (non-daemon) thread still runs, the
+    interpreter's own exit waits for it instead."""
+    import atexit
+    import os
+    import threading
+
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate()
+           if t is not threading.main_thread()):
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):  # a closed pipe: what Python reports as 120
+            code = code or 120
+    os._exit(code)
 
 
 def main() -> None:
