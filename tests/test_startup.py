@@ -8,7 +8,9 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
+import pytest
 import typer
 
 from robometry.cli import COMMANDS, app
@@ -96,6 +98,50 @@ def test_the_quick_exit_runs_atexit_flushes_and_waits_for_threads() -> None:
         assert out.stdout.startswith("x" * 100000 + "robometry ")
         assert out.stdout.rstrip().endswith("atexit ran")
         assert ("thread done" in out.stdout) == (mode == "thread")
+
+
+def test_the_kernels_idle_workers_do_not_keep_the_quick_exit_from_running() -> None:
+    # os._exit marked: the quick exit is taken although a kernel pool had been started
+    probe = ("import os, sys\n"
+             "from robometry.kinematics import _threads\n"
+             "from robometry.cli import run\n"
+             "real_exit = os._exit\n"
+             "os._exit = lambda code: (os.write(1, b' quick'), real_exit(code))\n"
+             "_threads.run_slices(lambda a, b: None, 40000, 2, 16)  # a pool of 2 workers\n"
+             "sys.argv = ['robometry', '--version']\n"
+             "run()\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("robometry ") and out.stdout.endswith(" quick")
+
+
+def test_a_host_process_and_a_profiler_outlive_the_program(tmp_path: Path) -> None:
+    # the quick exit only where the process is the program's: a host running it by
+    # runpy goes on after it, a profiler writes its results
+    host = ("import runpy, sys\n"
+            "sys.argv = ['robometry', '--version']\n"
+            "try:\n"
+            "    runpy.run_module('robometry', run_name='__main__')\n"
+            "except SystemExit as exc:\n"
+            "    print('caught', exc.code)\n"
+            "print('host goes on')\n")
+    out = subprocess.run([sys.executable, "-c", host], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.splitlines()[1:] == ["caught 0", "host goes on"]
+    prof = tmp_path / "prof.out"
+    done = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m",
+                           "robometry", "--version"], capture_output=True, text=True)
+    assert done.returncode == 0 and prof.stat().st_size > 0
+
+
+def test_a_failed_write_of_the_output_is_reported() -> None:
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full here")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    with open("/dev/full", "w") as full:
+        out = subprocess.run([sys.executable, "-m", "robometry", "--version"], stdout=full,
+                             stderr=subprocess.PIPE, text=True, env=env)
+    assert out.returncode == 120  # as Python's own exit where the flush fails
+    assert "No space left on device" in out.stderr
 
 
 def test_a_commands_help_loads_no_numerical_library() -> None:

@@ -13,6 +13,7 @@ traceback and exit with status 2.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import importlib
 import sys
@@ -24,6 +25,8 @@ from typer.core import TyperCommand, TyperGroup
 from robometry.errors import RobometryError
 
 if TYPE_CHECKING:
+    from types import FrameType
+
     from rich.console import Console
 
 
@@ -131,10 +134,10 @@ def run() -> None:
     """The program ``robometry`` (console script and ``python -m robometry``): :func:`main`,
     then a quick exit. The interpreter's last garbage collection walks every object the
     run made (NumPy, numba's compiled kernels, matplotlib: about 0.5 s), only for the OS
-    to free the memory anyway; objects are frozen out of it instead, and the teardown of
-    every imported module (about 0.06 s) is skipped (:func:`_quick_exit`). atexit
-    handlers and the flushing of streams still run, and every output is closed before
-    this."""
+    to free the memory anyway; objects are frozen out of it instead, and where the
+    process is the program's own the teardown of every imported module (about 0.06 s)
+    is skipped (:func:`_quick_exit`). atexit handlers and the flushing of streams still
+    run, and every output is closed before this."""
     try:
         main()
     except SystemExit as exc:
@@ -144,30 +147,62 @@ def run() -> None:
     finally:
         gc.disable()
         gc.freeze()
-    if code is None or isinstance(code, int):
+    if (code is None or isinstance(code, int)) and _own_process():
         _quick_exit(code or 0)
-    sys.exit(code)  # a message for stderr: the interpreter prints it
+    sys.exit(code)
+
+
+def _own_process() -> bool:
+    """Whether this process is the program alone: :func:`run` called by the console
+    script's module code or by ``python -m robometry`` — not by a host that goes on
+    after it (``runpy``, IPython's ``%run``, a test runner), nor under a profiler,
+    tracer or debugger, which write their results after the program returns."""
+    if sys.getprofile() is not None or sys.gettrace() is not None:
+        return False
+    try:
+        frame: FrameType | None = sys._getframe(2)  # run()'s caller
+    except (AttributeError, ValueError):  # not CPython
+        return False
+    callers: list[FrameType] = []
+    while frame is not None:
+        callers.append(frame)
+        frame = frame.f_back
+    if len(callers) == 1:  # the console script's module code
+        return True
+    outer = callers[-1]  # python -m robometry: runpy's frames only above __main__
+    return (outer.f_code.co_name == "_run_module_as_main"
+            and outer.f_locals.get("mod_name") == "robometry"
+            and all(f.f_globals.get("__name__") == "runpy" for f in callers[1:]))
 
 
 def _quick_exit(code: int) -> None:
     """End the process with status ``code`` as the interpreter would — atexit handlers
-    run, standard streams flushed (a failed flush: status 120, as Python's) — without
-    tearing down every module. Where another (non-daemon) thread still runs, the
-    interpreter's own exit waits for it instead."""
+    run, standard streams flushed (where a flush fails: the error on stderr, status
+    120, as Python's; nothing said of a closed pipe) — without tearing down every
+    module. Where another (non-daemon) thread still runs, the interpreter's own exit
+    waits for it instead."""
     import atexit
+    import errno
     import os
     import threading
 
+    kernel_threads = sys.modules.get("robometry.kinematics._threads")
+    if kernel_threads is not None:  # idle workers: what a normal exit would join
+        kernel_threads.shutdown()
     if any(t.is_alive() and not t.daemon for t in threading.enumerate()
            if t is not threading.main_thread()):
         sys.exit(code)
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
+        if stream is None or getattr(stream, "closed", False):
+            continue
         try:
-            if stream is not None:
-                stream.flush()
-        except (OSError, ValueError):  # a closed pipe: what Python reports as 120
-            code = code or 120
+            stream.flush()
+        except OSError as exc:
+            code = 120
+            if exc.errno != errno.EPIPE:
+                with contextlib.suppress(OSError, ValueError):
+                    os.write(2, f"robometry: writing the output failed: {exc}\n".encode())
     os._exit(code)
 
 

@@ -2,16 +2,16 @@
 
 numba checks, the first time it compiles a kernel or loads one from its cache, that
 SciPy's Cython tables of BLAS and LAPACK functions can be imported
-(``import scipy.linalg.cython_blas``). Importing a submodule runs its package first,
-and ``scipy.linalg``'s package imports all of SciPy's linear algebra: about 0.25 CPU-s
-of every command's start on the reference machine (``benchmarks/RESULTS-study.md``),
-spent on modules no robometry kernel calls. :func:`load_blas_tables`, called by
-:mod:`robometry.kinematics._kernels` before any kernel runs, loads the two tables
-alone, under their own names, so that numba's check finds them. ``scipy.linalg`` is
-imported as usual when anything asks for it later, and then uses these same tables (a
-module is loaded once per process); only the attribute ``scipy.linalg.cython_blas``
-of the package object is not set by that import (``from scipy.linalg import
-cython_blas`` and ``import scipy.linalg.cython_blas as blas`` find the module).
+(``import scipy.linalg.cython_blas``, in ``numba.np.arraymath``). Importing a
+submodule runs its package first, and ``scipy.linalg``'s package imports all of SciPy's
+linear algebra: about 0.25 CPU-s of every command's start on the reference machine
+(``benchmarks/RESULTS-study.md``), spent on modules no robometry kernel calls.
+:func:`check_blas`, called by :mod:`robometry.kinematics._kernels` before any kernel
+runs, loads the two tables alone, under their own names, lets numba run its check, and
+takes them out of ``sys.modules`` again: a later import of them or of ``scipy.linalg``
+(by numba compiling a user's ``np.dot``, or by SciPy itself) is an ordinary one, which
+sets the package's attributes and finds the same extension modules (an extension module
+is initialised once per process).
 """
 
 from __future__ import annotations
@@ -25,22 +25,39 @@ TABLES = ("scipy.linalg.cython_blas", "scipy.linalg.cython_lapack")
 """SciPy's Cython BLAS and LAPACK tables, in the order they load (LAPACK's uses BLAS's)."""
 
 
-def load_blas_tables() -> bool:
-    """Load :data:`TABLES` without their package, unless ``scipy.linalg`` is loaded
-    already (then numba's check costs nothing) or SciPy is missing or laid out
-    otherwise (then numba imports them its own way, as without this). Returns whether
-    the tables are in ``sys.modules`` now."""
-    if "scipy.linalg" in sys.modules:
-        return all(name in sys.modules for name in TABLES)
+def check_blas() -> None:
+    """Run numba's BLAS check (the import of ``numba.np.arraymath``) with :data:`TABLES`
+    loaded alone (:func:`load_blas_tables`), then forget the ones loaded here. Nothing
+    to do where numba has checked already or ``scipy.linalg`` is loaded."""
+    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    loaded = load_blas_tables()
+    try:
+        import numba.np.arraymath  # noqa: F401  (numba's check, which finds them)
+    finally:
+        for name in loaded:
+            sys.modules.pop(name, None)
+
+
+def load_blas_tables() -> list[str]:
+    """Load :data:`TABLES` without their package, in order, each unless loaded already;
+    none where SciPy is missing or laid out otherwise (numba then imports them its own
+    way, as without this). Returns the names loaded here."""
     try:
         scipy = importlib.util.find_spec("scipy")
     except (ImportError, ValueError):
-        return False
+        return []
     if scipy is None or not scipy.submodule_search_locations:
-        return False
+        return []
     folder = Path(next(iter(scipy.submodule_search_locations))) / "linalg"
-    # in order, and no further once one fails (LAPACK's table needs BLAS's)
-    return all(name in sys.modules or _load(name, folder) for name in TABLES)
+    loaded: list[str] = []
+    for name in TABLES:  # no further once one fails (LAPACK's table needs BLAS's)
+        if name in sys.modules:
+            continue
+        if not _load(name, folder):
+            break
+        loaded.append(name)
+    return loaded
 
 
 def _load(name: str, folder: Path) -> bool:

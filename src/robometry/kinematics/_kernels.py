@@ -30,9 +30,9 @@ from numba import njit, types
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
-from robometry.kinematics._blas_tables import load_blas_tables
+from robometry.kinematics._blas_tables import check_blas
 
-load_blas_tables()  # before numba's first dispatch, which checks for them
+check_blas()  # numba's check for SciPy's BLAS, before its first dispatch would run it
 
 # Cody–Waite split of π/2: the first part has 33 significant bits so n·PIO2_1 is exact.
 _TWO_OVER_PI = 6.36619772367581382433e-01

@@ -80,6 +80,13 @@ def _pool(t: int) -> ThreadPoolExecutor:
     return pool
 
 
+def shutdown() -> None:
+    """Stop the kernels' idle worker threads (a later threaded call starts new ones):
+    what the interpreter's exit would wait for."""
+    while _POOLS:
+        _POOLS.popitem()[1].shutdown(wait=True)
+
+
 def _run_pieces(fn: Callable[..., None], pieces: Sequence[tuple[Any, ...]]) -> None:
     """``fn(*piece)`` for every piece at once: the calling thread runs the first piece
     itself (one hand-over fewer, and no core left waiting), the pool the others."""
