@@ -4,6 +4,8 @@ items 7–19 and the tracebacks), and one vocabulary across commands (issue #12,
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -302,6 +304,32 @@ def test_ctrl_c_is_a_message_not_a_traceback(capsys: pytest.CaptureFixture[str],
     monkeypatch.setattr(cli, "app", interrupted)
     code, _, err = run(["robots"], capsys, monkeypatch)
     assert code == 130 and "interrupted" in err
+
+
+def test_a_real_ctrl_c_in_a_command_is_the_message_and_status_130(tmp_path: Path) -> None:
+    # typer turns KeyboardInterrupt into a silent exit 130: the program still says why
+    probe = ("import sys, time\n"
+             "import robometry.study.compile_ahead as ahead\n"
+             "import robometry.study.pipeline as pipeline\n"
+             "from robometry.cli import run\n"
+             "def stuck(*args, **kwargs):\n"
+             "    print('working', flush=True)\n"
+             "    time.sleep(60)\n"
+             "pipeline.run_study = stuck\n"
+             "ahead.compile_ahead = lambda robot: False  # no kernels needed here\n"
+             f"sys.argv = ['robometry', 'study', '--out', {str(tmp_path / 'r')!r}]\n"
+             "run()\n")
+    proc = subprocess.Popen([sys.executable, "-c", probe], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if "working" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted; no output was left half-written" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
 
 
 def test_plan_warns_near_gimbal_lock(tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -213,11 +213,32 @@ def main() -> None:
     except RobometryError as exc:
         _fail(str(exc))
     except KeyboardInterrupt:  # outputs are whole or absent, so nothing half-written stays
-        _err_console().print("interrupted; no output was left half-written", highlight=False)
-        sys.exit(130)
+        _interrupted()
+    except SystemExit as exc:  # typer turns Ctrl-C into exit status 130, silently
+        if exc.code == 130 and _from_interrupt(exc):
+            _interrupted()
+        raise
     except OSError as exc:  # a file that cannot be read or written, named by the OS
         where = f"{exc.filename}: " if exc.filename else ""
         _fail(f"{where}{exc.strerror or exc}")
+
+
+def _interrupted() -> None:
+    _err_console().print("interrupted; no output was left half-written", highlight=False)
+    sys.exit(130)
+
+
+def _from_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while handling a KeyboardInterrupt (its chain of
+    causes and contexts holds one)."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return False
 
 
 def _err_console() -> Console:
