@@ -115,6 +115,17 @@ def test_the_kernels_idle_workers_do_not_keep_the_quick_exit_from_running() -> N
     assert out.stdout.startswith("robometry ") and out.stdout.endswith(" quick")
 
 
+def test_python_dash_m_robometry_takes_the_quick_exit(tmp_path: Path) -> None:
+    # os._exit marked by a sitecustomize: the program run by python -m is its own process
+    (tmp_path / "sitecustomize.py").write_text(
+        "import os\nreal_exit = os._exit\n"
+        "os._exit = lambda code: (os.write(1, b' quick'), real_exit(code))\n")
+    path = os.pathsep.join([str(tmp_path), *filter(None, [os.environ.get("PYTHONPATH")])])
+    out = subprocess.run([sys.executable, "-m", "robometry", "--version"], text=True,
+                         capture_output=True, env={**os.environ, "PYTHONPATH": path})
+    assert out.returncode == 0 and out.stdout.endswith(" quick"), out
+
+
 def test_a_host_process_and_a_profiler_outlive_the_program(tmp_path: Path) -> None:
     # the quick exit only where the process is the program's: a host running it by
     # runpy goes on after it, a profiler writes its results

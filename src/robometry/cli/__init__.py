@@ -171,7 +171,7 @@ def _own_process() -> bool:
         return True
     outer = callers[-1]  # python -m robometry: runpy's frames only above __main__
     return (outer.f_code.co_name == "_run_module_as_main"
-            and outer.f_locals.get("mod_name") == "robometry"
+            and outer.f_locals.get("mod_name") in ("robometry", "robometry.__main__")
             and all(f.f_globals.get("__name__") == "runpy" for f in callers[1:]))
 
 
