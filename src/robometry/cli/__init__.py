@@ -17,7 +17,7 @@ import contextlib
 import gc
 import importlib
 import sys
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn
 
 import typer
 from typer.core import TyperCommand, TyperGroup
@@ -223,7 +223,7 @@ def main() -> None:
         _fail(f"{where}{exc.strerror or exc}")
 
 
-def _interrupted() -> None:
+def _interrupted() -> NoReturn:
     _err_console().print("interrupted; no output was left half-written", highlight=False)
     sys.exit(130)
 
