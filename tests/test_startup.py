@@ -31,6 +31,16 @@ print(json.dumps([after_import, sorted(sys.modules)]))
 """
 
 
+# os._exit marked (" quick" on stdout): shows that the program took the quick exit
+QUICK_MARK = ("real_exit = os._exit\n"
+              "os._exit = lambda code: (os.write(1, b' quick'), real_exit(code))\n")
+
+
+def _buffered_env() -> dict[str, str]:
+    """This environment with standard output block-buffered, as a user's usually is."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+
+
 def _top(names: list[str]) -> set[str]:
     return {n.split(".")[0] for n in names}
 
@@ -90,7 +100,7 @@ def test_the_quick_exit_runs_atexit_flushes_and_waits_for_threads() -> None:
              "sys.argv = ['robometry', '--version']\n"
              "print('x' * 100000, end='')  # a full buffer, written at the exit\n"
              "run()\n")
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # buffered
+    env = _buffered_env()
     for mode in ("plain", "thread"):
         out = subprocess.run([sys.executable, "-c", probe, mode], capture_output=True,
                              text=True, env=env)
@@ -105,8 +115,7 @@ def test_the_kernels_idle_workers_do_not_keep_the_quick_exit_from_running() -> N
     probe = ("import os, sys\n"
              "from robometry.kinematics import _threads\n"
              "from robometry.cli import run\n"
-             "real_exit = os._exit\n"
-             "os._exit = lambda code: (os.write(1, b' quick'), real_exit(code))\n"
+             + QUICK_MARK +
              "_threads.run_slices(lambda a, b: None, 40000, 2, 16)  # a pool of 2 workers\n"
              "sys.argv = ['robometry', '--version']\n"
              "run()\n")
@@ -118,8 +127,7 @@ def test_the_kernels_idle_workers_do_not_keep_the_quick_exit_from_running() -> N
 def test_python_dash_m_robometry_takes_the_quick_exit(tmp_path: Path) -> None:
     # os._exit marked by a sitecustomize: the program run by python -m is its own process
     (tmp_path / "sitecustomize.py").write_text(
-        "import os\nreal_exit = os._exit\n"
-        "os._exit = lambda code: (os.write(1, b' quick'), real_exit(code))\n")
+        "import os\n" + QUICK_MARK)
     path = os.pathsep.join([str(tmp_path), *filter(None, [os.environ.get("PYTHONPATH")])])
     out = subprocess.run([sys.executable, "-m", "robometry", "--version"], text=True,
                          capture_output=True, env={**os.environ, "PYTHONPATH": path})
@@ -147,7 +155,7 @@ def test_a_host_process_and_a_profiler_outlive_the_program(tmp_path: Path) -> No
 def test_a_failed_write_of_the_output_is_reported() -> None:
     if not Path("/dev/full").exists():
         pytest.skip("no /dev/full here")
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    env = _buffered_env()
     with open("/dev/full", "w") as full:
         out = subprocess.run([sys.executable, "-m", "robometry", "--version"], stdout=full,
                              stderr=subprocess.PIPE, text=True, env=env)
