@@ -40,7 +40,7 @@ import numpy as np  # noqa: E402
 import robometry  # noqa: E402
 from robometry.kinematics import _kernels, identification_jacobian  # noqa: E402
 from robometry.kinematics import jacobian as new_jacobian  # noqa: E402
-from robometry.kinematics.fk import as_joint_batch, kernel_chain  # noqa: E402
+from robometry.kinematics.fk import as_joint_batch, kernel_chain, streams  # noqa: E402
 from timing import interleaved  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -114,12 +114,14 @@ def run_robot(name: str, old_k: ModuleType, old_j: ModuleType, args: argparse.Na
         "identification, preallocated, old": (lambda: old_identification(Qi, id_old), args.n_id),
         "identification, preallocated, new": (
             lambda: _kernels.identification_chain(Qi, prog.rows, prog.ends, prog.groups,
-                                                  prog.fixed, id_new), args.n_id),
+                                                  prog.fixed, id_new, streams(id_new.nbytes)),
+            args.n_id),
         "identification, N = 1000 (result in cache), old": (
             lambda: [old_identification(Q[:1000], id_old[:1000]) for _ in range(10)], 10_000),
         "identification, N = 1000 (result in cache), new": (
             lambda: [_kernels.identification_chain(Q[:1000], prog.rows, prog.ends, prog.groups,
-                                                   prog.fixed, id_new[:1000])
+                                                   prog.fixed, id_new[:1000],
+                                                   streams(id_new[:1000].nbytes))
                      for _ in range(10)], 10_000),
         "identification, one pose per call, old": (
             lambda: [old_identification(Q[k]) for k in range(calls)], calls),

@@ -12,10 +12,12 @@ For the ABB IRB 1410 and the UR5, in one run:
    ``forwardKinematics`` + ``updateFramePlacements`` in a Python loop over a subset,
    robometry's geometric and identification Jacobians (fresh result, ``out=``, all
    cores) — and the physical limits on this machine: the vectorised sin/cos alone (6
-   pairs per 6-axis pose) and writing the (N, 4, 4), (N, 6, 6) and (N, 6, P) results'
-   memory (a flat loop; the last also into a fresh array, whose pages the system must
-   first supply, as for every fresh result). Min and median over the rounds; every route's result
-   is checked against robometry's NumPy chain (``link_frames``), the residual shown.
+   pairs per 6-axis pose; also on all cores, what they give arithmetic that touches no
+   memory, against which FK's threaded speed-up reads) and writing the (N, 4, 4),
+   (N, 6, 6) and (N, 6, P) results' memory (a flat loop; the last also into a fresh
+   array, whose pages the system must first supply, as for every fresh result). Min and
+   median over the rounds; every route's result is checked against robometry's NumPy
+   chain (``link_frames``), the residual shown.
 2. **One pose per call**: ``robot.fk(q)`` against pinocchio's per-call FK with the frame
    update and RTB ``ets().eval(q)``, interleaved, min and median of rounds of 200 calls.
 3. Closed-form and numerical IK against RTB's C++ ``ik_LM`` (best of repeats).
@@ -243,6 +245,8 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         f"identification Jacobian out=, {cores} threads": lambda: identification_jacobian(
             model, Q[:n_id], out=id_out, threads=cores),
         "limit: sin+cos alone": lambda: _sincos_only(angles, trig),
+        f"limit: sin+cos alone, {cores} threads": lambda: _threads.run_slices(
+            lambda a, b: _sincos_only(angles[a:b], trig[a:b]), len(angles), cores),
         "limit: write (N,4,4)": lambda: out.fill(0.0),
         "limit: write (N,6,6)": lambda: _fill(jac_out),
         "limit: write (N,6,P)": lambda: _fill(id_out),
@@ -287,7 +291,7 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         m = work.get(key, n)
         res = residual.get(key)
         res_text = "" if res is None else f"; residual {res:.1e}"
-        if key == "limit: sin+cos alone":
+        if key.startswith("limit: sin+cos alone"):
             what = f"{6 * n / min(v) / 1e6:.0f} M sin+cos pairs/s → {fmt_rate(rate[key])} " \
                    "poses (6 pairs per pose)"
         elif key.startswith("limit: write"):
@@ -316,6 +320,11 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
          rate["identification Jacobian out="] >= 3e6),
     ]
     trig_poses = rate["limit: sin+cos alone"]  # the 6 sin+cos pairs of a 6-axis pose
+    # what the cores give pure arithmetic (no memory traffic), next to what FK gets
+    rows.append(Row(name, f"limit: {cores} threads vs one, sin+cos alone",
+                    f"{rate[f'limit: sin+cos alone, {cores} threads'] / trig_poses:.2f}× "
+                    f"(FK out=: {rate[f'fk out=, {cores} threads'] / one:.2f}×)",
+                    "", "", "", None))
     write_poses = rate["limit: write (N,4,4)"]
     rows.append(Row(name, "distance to the limits: FK one thread, out=",
                     f"{100 * one / trig_poses:.0f} % of the sin/cos-only rate, "

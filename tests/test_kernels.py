@@ -258,6 +258,33 @@ def test_identification_out_and_threads_give_identical_numbers() -> None:
         identification_jacobian(abb, q[:3], out=np.empty((3, 6, 5)))
 
 
+def test_identification_streamed_result_is_the_cached_one(monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    # a result beyond a quarter of the last-level cache goes out by streaming stores,
+    # each pose's result made in a scratch first: the same numbers, signs of zeros too
+    fk_module = sys.modules["robometry.kinematics.fk"]
+    abb = _model(robometry.load_robot("abb-irb1410"))
+    q = random_q(abb, _threads.MIN_PARALLEL + 2 * _kernels.ID_BLOCK + 3, seed=8)
+    J = identification_jacobian(abb, q)
+    assert not fk_module.streams(J[:100].nbytes)
+    monkeypatch.setattr(fk_module, "last_level_cache_bytes", lambda: 0)
+    assert fk_module.streams(J[:1].nbytes)
+    for threads in (1, 2):
+        out = np.full_like(J, np.nan)
+        identification_jacobian(abb, q, out=out, threads=threads)
+        np.testing.assert_array_equal(out, J)
+        np.testing.assert_array_equal(np.signbit(out), np.signbit(J))
+    np.testing.assert_array_equal(identification_jacobian(abb, q[:7]), J[:7])
+
+
+def test_cache_sizes_are_read_in_sysfs_units() -> None:
+    fk_module = sys.modules["robometry.kinematics.fk"]
+    assert fk_module._cache_bytes("512K\n") == 512 * 1024
+    assert fk_module._cache_bytes("16M") == 16 << 20
+    assert fk_module._cache_bytes("65536") == 65536
+    assert fk_module.last_level_cache_bytes() >= 32 * 1024  # this machine's, or 8 MiB
+
+
 # --- the NumPy reference --------------------------------------------------------------
 def _screw_columns(
     T_pre: np.ndarray, axis_local: int, revolute: bool, p_end: np.ndarray
@@ -355,9 +382,11 @@ def test_the_kernels_run_with_numba_switched_off() -> None:
         "from robometry.kinematics import fk, geometric_jacobian, identification_jacobian\n"
         "m = robometry.load_robot('ur5')\n"
         "q = np.linspace(-1.0, 1.0, 60).reshape(10, 6)\n"
+        "Jid = identification_jacobian(m, q[:3]).tolist()\n"
+        "import sys; sys.modules['robometry.kinematics.fk'].last_level_cache_bytes = int\n"
+        "assert identification_jacobian(m, q[:3]).tolist() == Jid  # streamed (int() is 0)\n"
         "print(json.dumps([m.fk(q[0]).tolist(), fk(m, q).tolist(),\n"
-        "                  geometric_jacobian(m, q).tolist(),\n"
-        "                  identification_jacobian(m, q[:3]).tolist()]))\n")
+        "                  geometric_jacobian(m, q).tolist(), Jid]))\n")
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
                          text=True, timeout=300)

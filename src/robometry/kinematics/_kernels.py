@@ -31,6 +31,7 @@ from numba.core import config as numba_config
 from numba.extending import intrinsic
 
 from robometry.kinematics._blas_tables import check_blas
+from robometry.spatial import FloatArray
 
 check_blas()  # numba's check for SciPy's BLAS, before its first dispatch would run it
 
@@ -82,6 +83,47 @@ def _no_prefetch(flat: object, index: int) -> None:
 
 _prefetch_write = (_no_prefetch if getattr(numba_config, "DISABLE_JIT", False)
                    else _prefetch_intrinsic)
+
+
+@intrinsic
+def _stream_intrinsic(typingctx, flat, index, value):  # type: ignore[no-untyped-def]
+    """flat[index] = value (a 1-D float64 array) by a streaming store (``!nontemporal``:
+    ``movnti`` on x86), which writes past the caches: a result larger than they are
+    is written without first reading each line from memory, only to evict it."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        array = context.make_array(signature.args[0])(context, builder, args[0])
+        store = builder.store(args[2], builder.gep(array.data, [args[1]]))
+        store.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
+        return context.get_dummy_value()
+
+    return types.void(flat, index, types.float64), codegen
+
+
+@intrinsic
+def _stream_fence_intrinsic(typingctx):  # type: ignore[no-untyped-def]
+    """Order the streaming stores before every later memory access (``mfence``): they
+    are not ordered otherwise, and the result must be whole when the kernel returns."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
+def _no_stream(flat: FloatArray, index: int, value: float) -> None:
+    """Python stands in for the streaming store where numba's JIT is switched off."""
+    flat[index] = value
+
+
+def _no_fence() -> None:
+    """Python stands in for the fence where numba's JIT is switched off."""
+
+
+_JIT_OFF = getattr(numba_config, "DISABLE_JIT", False)
+_stream_write = _no_stream if _JIT_OFF else _stream_intrinsic
+_stream_fence = _no_fence if _JIT_OFF else _stream_fence_intrinsic
 
 
 @njit(inline="always")
@@ -698,7 +740,7 @@ def _slide(J, k, col, ux, uy, uz):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-untyped-def]
+def identification_chain(q, rows, ends, groups, fixed, out, stream):  # type: ignore[no-untyped-def]
     """Derivatives out (N, 6, P) of the measuring-point pose with respect to each
     kinematic parameter, for joint variables q (N, n).
 
@@ -712,10 +754,18 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
     about cos α · y_k + sin α · z_k through o_k + a x_k, and θ (about) and d (along)
     take the z axis of F_{k+1} through that same point. ``fixed`` (12, 4) = [axis,
     column] of the base's x, y, z, rx, ry, rz (world axes; the rotations through
-    the base origin) and of the tool's (axes in F_n; the rotations through p)."""
+    the base origin) and of the tool's (axes in F_n; the rotations through p).
+
+    With ``stream`` (a result larger than the caches, see ``fk.streams``), each pose's
+    result is made in a scratch (6, P) that stays in the cache and then written out in
+    order by streaming stores (:func:`_stream_intrinsic`); else straight into out, its
+    lines prefetched. The same numbers either way."""
     N, n = q.shape
     B = ID_BLOCK
     flat = out.reshape((out.size,))
+    size = 6 * out.shape[2]  # entries per pose
+    one = np.empty((1, 6, out.shape[2]))  # the scratch of one pose's result
+    one_flat = one.reshape((size,))
     qt = np.empty((n, B))
     st = np.empty((12, BLOCK))
     fr = np.empty((n + 1, 12, B))  # F_0 (the base) … F_n
@@ -725,10 +775,11 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
             fr[0, t, i] = start[t]
     for k0 in range(0, N, B):
         m = min(B, N - k0)
-        _chain_block(q, k0, m, rows, start, qt, st, fr[1:], flat, 6 * out.shape[2])
+        _chain_block(q, k0, m, rows, start, qt, st, fr[1:], flat, 0 if stream else size)
         last = fr[n]
         for i in range(m):
-            k = k0 + i
+            J = one if stream else out
+            k = 0 if stream else k0 + i
             r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = _load(last, i)
             ex = r00 * tl[9] + r01 * tl[10] + r02 * tl[11] + px  # the measuring point p
             ey = r10 * tl[9] + r11 * tl[10] + r12 * tl[11] + py
@@ -745,9 +796,9 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
                     uz = r20 * cx + r21 * cy + r22 * cz
                     dx = dy = dz = 0.0
                 if f % 6 < 3:
-                    _slide(out, k, col, ux, uy, uz)
+                    _slide(J, k, col, ux, uy, uz)
                 else:
-                    _turn(out, k, col, ux, uy, uz, dx, dy, dz)
+                    _turn(J, k, col, ux, uy, uz, dx, dy, dz)
             for g in range(n + 1):
                 xx, xy, xz = fr[g, 0, i], fr[g, 3, i], fr[g, 6, i]
                 px, py, pz = fr[g, 9, i], fr[g, 10, i], fr[g, 11, i]
@@ -763,12 +814,18 @@ def identification_chain(q, rows, ends, groups, fixed, out):  # type: ignore[no-
                     if col < 0:
                         continue
                     if slot == 1:
-                        _slide(out, k, col, xx, xy, xz)
+                        _slide(J, k, col, xx, xy, xz)
                     elif slot == 4:
-                        _slide(out, k, col, zx, zy, zz)
+                        _slide(J, k, col, zx, zy, zz)
                     elif slot == 0:
-                        _turn(out, k, col, xx, xy, xz, ex - px, ey - py, ez - pz)
+                        _turn(J, k, col, xx, xy, xz, ex - px, ey - py, ez - pz)
                     elif slot == 2:
-                        _turn(out, k, col, yx, yy, yz, ex - ox, ey - oy, ez - oz)
+                        _turn(J, k, col, yx, yy, yz, ex - ox, ey - oy, ez - oz)
                     else:
-                        _turn(out, k, col, zx, zy, zz, ex - ox, ey - oy, ez - oz)
+                        _turn(J, k, col, zx, zy, zz, ex - ox, ey - oy, ez - oz)
+            if stream:
+                b = (k0 + i) * size
+                for t in range(size):  # (mypy reads the intrinsic's typing signature)
+                    _stream_write(flat, b + t, one_flat[t])  # type: ignore[call-arg]
+    if stream:
+        _stream_fence()  # type: ignore[call-arg]

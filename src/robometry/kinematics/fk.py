@@ -8,9 +8,13 @@ reference for the kernel.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -208,6 +212,41 @@ def output_array(out: FloatArray | None, shape: tuple[int, ...]) -> FloatArray:
         raise KinematicsError(f"out= must be a writable C-contiguous float64 array of shape "
                               f"{shape}, got {getattr(out, 'shape', type(out).__name__)}")
     return out
+
+
+def _cache_bytes(text: str) -> int:
+    """A cache size as Linux's sysfs writes it ("512K", "16M", "1G" or bytes) [bytes]."""
+    text = text.strip().upper()
+    scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}.get(text[-1:], 1)
+    return int(text.rstrip("KMG")) * scale
+
+
+@functools.cache
+def last_level_cache_bytes() -> int:
+    """Size of this machine's largest data (or unified) CPU cache [bytes]: from Linux's
+    sysfs (what a virtual machine's guest is given), else the C library's
+    ``sysconf``, else 8 MiB."""
+    sizes = []
+    for index in Path("/sys/devices/system/cpu/cpu0/cache").glob("index*"):
+        with contextlib.suppress(OSError, ValueError):
+            if (index / "type").read_text().strip() != "Instruction":
+                sizes.append(_cache_bytes((index / "size").read_text()))
+    for name in ("SC_LEVEL3_CACHE_SIZE", "SC_LEVEL2_CACHE_SIZE"):
+        if not sizes and name in os.sysconf_names:
+            with contextlib.suppress(OSError, ValueError):
+                sizes.append(max(os.sysconf(name), 0))
+    return max(sizes, default=0) or 8 << 20
+
+
+def streams(nbytes: int) -> bool:
+    """Whether a kernel writes a result of ``nbytes`` by streaming stores, past the
+    caches: above a quarter of the last-level cache, which the result would mostly
+    leave before anything reads it (written through the caches, each line is first
+    read from memory, then evicted). Measured with the identification Jacobian (2 kB
+    per pose) on a 2-core machine with a 16 MiB L3: through the caches faster up to a
+    3.8 MiB result, streaming from 7.7 MiB on, 1.3–1.5× at 38 MiB
+    (``benchmarks/RESULTS.md``)."""
+    return nbytes > last_level_cache_bytes() // 4
 
 
 _OneKernel = Callable[[FloatArray, FloatArray, FloatArray], None]

@@ -29,6 +29,7 @@ from robometry.kinematics.fk import (
     link_frames,
     output_array,
     run_chain,
+    streams,
 )
 from robometry.robot.description import FRAME_PARAMETERS
 from robometry.robot.description import RobotDescription as RobotModel
@@ -146,15 +147,19 @@ def identification_jacobian(model: RobotModel, q: ArrayLike, *, out: FloatArray 
     the joint variable adds to d, and theta is a constant rotation of the row.
     ``out`` (a C-contiguous float64 array of the result's shape, returned) and
     ``threads`` as in :func:`robometry.kinematics.fk`: at 8 · 6 · P bytes per pose the
-    result is large, and writing fresh memory costs as much as computing it.
+    result is large, and writing fresh memory costs as much as computing it; a result
+    larger than half the last-level cache is written past the caches
+    (:func:`robometry.kinematics.fk.streams`), the same numbers.
     """
     qb, lead = as_joint_batch(model, q)
     p = _program(model)
     res = output_array(out, (*lead, 6, p.n_parameters))
     flat = res.reshape(qb.shape[0], 6, p.n_parameters)
+    stream = streams(res.nbytes)
 
     def work(a: int, b: int) -> None:
-        _kernels.identification_chain(qb[a:b], p.rows, p.ends, p.groups, p.fixed, flat[a:b])
+        _kernels.identification_chain(qb[a:b], p.rows, p.ends, p.groups, p.fixed, flat[a:b],
+                                      stream)
 
     _threads.run_slices(work, qb.shape[0], _threads.thread_count(threads))
     return res
