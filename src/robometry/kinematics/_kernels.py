@@ -24,9 +24,12 @@ runs, so that they arrive meanwhile instead of stalling the stores.
 
 from __future__ import annotations
 
+import platform
+
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
+from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
@@ -85,11 +88,15 @@ _prefetch_write = (_no_prefetch if getattr(numba_config, "DISABLE_JIT", False)
                    else _prefetch_intrinsic)
 
 
+_X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
+
+
 @intrinsic
 def _stream_intrinsic(typingctx, flat, index, value):  # type: ignore[no-untyped-def]
     """flat[index] = value (a 1-D float64 array) by a streaming store (``!nontemporal``:
-    ``movnti`` on x86), which writes past the caches: a result larger than they are
-    is written without first reading each line from memory, only to evict it."""
+    ``movnti``, or AMD's ``movntsd``, on x86), which writes past the caches: a result
+    larger than they are is written without first reading each line from memory, only
+    to evict it. (One entry at a time: four at a time, aligned, measured no faster.)"""
 
     def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
         array = context.make_array(signature.args[0])(context, builder, args[0])
@@ -102,10 +109,15 @@ def _stream_intrinsic(typingctx, flat, index, value):  # type: ignore[no-untyped
 
 @intrinsic
 def _stream_fence_intrinsic(typingctx):  # type: ignore[no-untyped-def]
-    """Order the streaming stores before every later memory access (``mfence``): they
-    are not ordered otherwise, and the result must be whole when the kernel returns."""
+    """Order the streaming stores before every later memory access: they are not
+    ordered otherwise, and the result must be whole when the kernel returns, for any
+    thread (on x86 ``sfence``: LLVM's own fence is a locked instruction there, which
+    orders ordinary stores only)."""
 
     def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        if _X86:
+            builder.call(cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(ir.VoidType(), []), "llvm.x86.sse.sfence"), [])
         builder.fence("seq_cst")
         return context.get_dummy_value()
 
