@@ -384,7 +384,8 @@ def test_the_kernels_run_with_numba_switched_off() -> None:
         "q = np.linspace(-1.0, 1.0, 60).reshape(10, 6)\n"
         "Jid = identification_jacobian(m, q[:3]).tolist()\n"
         "import sys; sys.modules['robometry.kinematics.fk'].last_level_cache_bytes = int\n"
-        "assert identification_jacobian(m, q[:3]).tolist() == Jid  # streamed (int() is 0)\n"
+        "out = identification_jacobian(m, q[:3], out=np.empty((3, 6, 42)))  # int() is 0\n"
+        "assert out.tolist() == Jid  # written by the streaming stores' stand-in\n"
         "print(json.dumps([m.fk(q[0]).tolist(), fk(m, q).tolist(),\n"
         "                  geometric_jacobian(m, q).tolist(), Jid]))\n")
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}

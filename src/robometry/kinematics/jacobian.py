@@ -147,15 +147,17 @@ def identification_jacobian(model: RobotModel, q: ArrayLike, *, out: FloatArray 
     the joint variable adds to d, and theta is a constant rotation of the row.
     ``out`` (a C-contiguous float64 array of the result's shape, returned) and
     ``threads`` as in :func:`robometry.kinematics.fk`: at 8 · 6 · P bytes per pose the
-    result is large, and writing fresh memory costs as much as computing it; a result
-    larger than half the last-level cache is written past the caches
-    (:func:`robometry.kinematics.fk.streams`), the same numbers.
+    result is large, and writing fresh memory costs as much as computing it; into an
+    ``out`` larger than a quarter of the last-level cache the result is written past
+    the caches (:func:`robometry.kinematics.fk.streams`), the same numbers.
     """
     qb, lead = as_joint_batch(model, q)
     p = _program(model)
     res = output_array(out, (*lead, 6, p.n_parameters))
     flat = res.reshape(qb.shape[0], 6, p.n_parameters)
-    stream = streams(res.nbytes)
+    # a fresh result's pages come from the system as they are touched, zeroed and in
+    # the cache: written through it (0.8× streamed, 40 MB); a given one past it
+    stream = out is not None and streams(res.nbytes)
 
     def work(a: int, b: int) -> None:
         _kernels.identification_chain(qb[a:b], p.rows, p.ends, p.groups, p.fixed, flat[a:b],
