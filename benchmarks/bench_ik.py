@@ -51,7 +51,7 @@ from robometry.kinematics._threads import available_cores  # noqa: E402
 from robometry.kinematics.ik import ik, ik_all  # noqa: E402
 from robometry.robot import RobotModel  # noqa: E402
 from robometry.spatial import rotvec_from_rot  # noqa: E402
-from timing import interleaved  # noqa: E402
+from timing import cpu_model, interleaved  # noqa: E402
 
 # paper, Table 3: standard deviations of the identified ABB IRB 1410 parameters
 STD = {"theta": np.array([5.41e-2, 1.84e-1, 2.17e-1, 5.11e-1, 1.12, 1.10]) * 1e-3,
@@ -251,8 +251,8 @@ def main(argv: list[str] | None = None) -> int:
     head = [
         "# IK benchmark results", "",
         f"- **date (UTC)**: {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M}",
-        f"- **machine**: {platform.machine()}, nproc {os.cpu_count()}, load average "
-        f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1/5/15 min, at the end)",
+        f"- **machine**: {platform.machine()} ({cpu_model()}), nproc {os.cpu_count()}, "
+        f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1/5/15 min, at the end)",
         f"- **versions**: Python {platform.python_version()}, numpy {np.__version__}",
         f"- **threads**: 1 (NUMBA/OMP/OPENBLAS/MKL_NUM_THREADS=1), and {cores} for the "
         "'threads' row (ik_all(threads=…), slices of the batch)",

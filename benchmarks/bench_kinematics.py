@@ -69,7 +69,7 @@ with warnings.catch_warnings():
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_crosscheck import pin_robot  # noqa: E402  (the pinocchio chain the tests check)
-from timing import interleaved  # noqa: E402
+from timing import cpu_model, interleaved  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
@@ -161,17 +161,6 @@ def thread_info() -> str:
                     ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                      "MKL_NUM_THREADS"))
     return "; ".join(parts) + f"; env {env}"
-
-
-def cpu_model() -> str:
-    """CPU model name from /proc/cpuinfo (or the platform string)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 # --- benchmarks -----------------------------------------------------------------------

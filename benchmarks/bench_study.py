@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from robometry.files import atomic_write_text
+from timing import cpu_model
 
 TASK = r"""
 import json, os, resource, sys, time, tempfile
@@ -239,7 +240,7 @@ def main() -> None:
     lines = [
         "# Study benchmark results", "",
         f"- **date (UTC)**: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M:%S}",
-        f"- **machine**: {platform.processor() or platform.machine()}, nproc {os.cpu_count()}, "
+        f"- **machine**: {platform.machine()} ({cpu_model()}), nproc {os.cpu_count()}, "
         f"load average {load_start[0]:.1f} at the start, {load[0]:.1f} / {load[1]:.1f} / "
         f"{load[2]:.1f} (1/5/15 min) at the end: shared and loaded, times are inflated and "
         "noisy",

@@ -1,10 +1,12 @@
 """The timers the benchmarks use: the best of repeated calls after a warm-up, and routes
-interleaved round by round."""
+interleaved round by round; and the CPU they ran on, for their reports."""
 
 from __future__ import annotations
 
+import platform
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 
@@ -34,3 +36,14 @@ def interleaved(routes: dict[str, Callable[[], Any]], rounds: int,
             fn()
             times[key].append(clock() - t0)
     return times
+
+
+def cpu_model() -> str:
+    """CPU model name from /proc/cpuinfo (or the platform string)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
