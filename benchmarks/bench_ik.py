@@ -44,14 +44,13 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).parent))
 import robometry  # noqa: E402
 from bench_kinematics import rtb_robot  # noqa: E402
-from robometry.files import atomic_write_text  # noqa: E402
 from robometry.kinematics import _ik_branches  # noqa: E402
 from robometry.kinematics._ik_branches import CODE_DUPLICATE  # noqa: E402
 from robometry.kinematics._threads import available_cores  # noqa: E402
 from robometry.kinematics.ik import ik, ik_all  # noqa: E402
 from robometry.robot import RobotModel  # noqa: E402
 from robometry.spatial import rotvec_from_rot  # noqa: E402
-from timing import cpu_model, interleaved  # noqa: E402
+from timing import cpu_model, interleaved, save_results  # noqa: E402
 
 # paper, Table 3: standard deviations of the identified ABB IRB 1410 parameters
 STD = {"theta": np.array([5.41e-2, 1.84e-1, 2.17e-1, 5.11e-1, 1.12, 1.10]) * 1e-3,
@@ -265,8 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         "accuracy check |", "|---|---|---|---|---|---|---|",
     ]
     print("\n".join(target))
-    atomic_write_text(args.out, "\n".join(head + lines + target) + "\n",
-                      replace_any=True)  # its own results file
+    save_results(args.out, "\n".join(head + lines + target))  # notes after it kept
     print(f"wrote {args.out}")
     return 0
 

@@ -69,7 +69,7 @@ with warnings.catch_warnings():
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_crosscheck import pin_robot  # noqa: E402  (the pinocchio chain the tests check)
-from timing import cpu_model, interleaved  # noqa: E402
+from timing import cpu_model, interleaved, save_results  # noqa: E402
 
 warnings.filterwarnings("ignore")
 
@@ -453,7 +453,7 @@ def bench_robot(name: str, n: int, repeats: int, rounds: int, n_peer_ik: int,
 
 
 def write_results(path: Path, rows: list[Row], header: dict[str, str]) -> None:
-    """Write the Markdown report (to a temporary file, then renamed)."""
+    """Write the Markdown report: the tables, then the notes of the file it replaces."""
     lines = ["# Kinematics benchmark results", ""]
     lines += [f"- **{k}**: {v}" for k, v in header.items()]
     lines += ["", "All numbers below are computed by `benchmarks/bench_kinematics.py`.", ""]
@@ -463,11 +463,7 @@ def write_results(path: Path, rows: list[Row], header: dict[str, str]) -> None:
         met = "n/a" if r.met is None else ("yes" if r.met else "**no**")
         lines.append(f"| {r.robot} | {r.metric} | {r.ours} | {r.peer} | {r.ratio} | "
                      f"{r.target} | {met} |")
-    lines.append("")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text("\n".join(lines), encoding="utf-8")
-    tmp.replace(path)
+    save_results(path, "\n".join(lines))  # the notes after the tables kept
 
 
 def main(argv: list[str] | None = None) -> int:

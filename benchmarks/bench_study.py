@@ -41,8 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robometry.files import atomic_write_text
-from timing import cpu_model
+from timing import cpu_model, save_results
 
 TASK = r"""
 import json, os, resource, sys, time, tempfile
@@ -301,12 +300,7 @@ def main() -> None:
                   *(f"| `{k}` | `{a[:80]}` | {t:.2f} | {c:.2f} |" for k, a, t, c in kernels)]
     text = "\n".join(lines) + "\n"
     print(text)
-    # the file's later sections (other benchmarks' notes) stay as they are
-    rest = ""
-    if args.out.is_file():
-        old = args.out.read_text(encoding="utf-8")
-        rest = old[old.index("\n## "):] if "\n## " in old else ""
-    atomic_write_text(args.out, text + rest, replace_any=True)  # its own results file
+    save_results(args.out, text)  # the notes after it stay as they are
 
 
 if __name__ == "__main__":

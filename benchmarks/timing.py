@@ -1,5 +1,5 @@
 """The timers the benchmarks use: the best of repeated calls after a warm-up, and routes
-interleaved round by round; and the CPU they ran on, for their reports."""
+interleaved round by round; the CPU they ran on, and the writing of their reports."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from robometry.files import atomic_write_text
 
 
 def best_of(fn: Callable[[], object], repeats: int) -> float:
@@ -47,3 +49,15 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def save_results(path: Path, text: str) -> None:
+    """The results file ``path`` = ``text`` (a benchmark's tables), followed by the notes
+    of the file it replaces, from its first ``## `` heading on (written whole or not at
+    all; the file is the benchmark's own)."""
+    notes = ""
+    if path.is_file():
+        old = path.read_text(encoding="utf-8")
+        notes = old[old.index("\n## "):] if "\n## " in old else ""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, text.rstrip("\n") + "\n" + notes, replace_any=True)
