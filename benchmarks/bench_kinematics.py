@@ -11,13 +11,14 @@ For the ABB IRB 1410 and the UR5, in one run:
    RTB's compiled ``ets().eval`` (batched, same N), pinocchio
    ``forwardKinematics`` + ``updateFramePlacements`` in a Python loop over a subset,
    robometry's geometric and identification Jacobians (fresh result, ``out=``, all
-   cores) — and the physical limits on this machine: the vectorised sin/cos alone (6
-   pairs per 6-axis pose; also on all cores, what they give arithmetic that touches no
-   memory, against which FK's threaded speed-up reads) and writing the (N, 4, 4),
-   (N, 6, 6) and (N, 6, P) results' memory (a flat loop; the last also into a fresh
-   array, whose pages the system must first supply, as for every fresh result). Min and
-   median over the rounds; every route's result is checked against robometry's NumPy
-   chain (``link_frames``), the residual shown.
+   cores; the identification kernel also without its streaming stores, their A/B) —
+   and the physical limits on this machine: the vectorised sin/cos alone (6 pairs per
+   6-axis pose; also on all cores, what they give arithmetic that touches no memory,
+   against which FK's threaded speed-up reads) and writing the (N, 4, 4), (N, 6, 6) and
+   (N, 6, P) results' memory (a flat loop; the last also into a fresh array, whose pages
+   the system must first supply, as for every fresh result). Min and median over the
+   rounds; every route's result is checked against robometry's NumPy chain
+   (``link_frames``), the residual shown.
 2. **One pose per call**: ``robot.fk(q)`` against pinocchio's per-call FK with the frame
    update and RTB ``ets().eval(q)``, interleaved, min and median of rounds of 200 calls.
 3. Closed-form and numerical IK against RTB's C++ ``ik_LM`` (best of repeats).
@@ -59,6 +60,8 @@ from robometry.kinematics import (  # noqa: E402
     joint_axes,
     link_frames,
 )
+from robometry.kinematics import jacobian as jacobian_module  # noqa: E402
+from robometry.kinematics.fk import last_level_cache_bytes  # noqa: E402
 from robometry.robot import RobotModel  # noqa: E402
 
 with warnings.catch_warnings():
@@ -200,6 +203,8 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
     n_par = len(model.parameter_names)
     jac_out = np.empty((n, 6, model.n_joints))
     id_out = np.empty((n_id, 6, n_par))
+    prog = jacobian_module._program(model)
+    key_cached = "identification Jacobian out=, not streamed"
     angles = (Q + model.theta).ravel()
     trig = np.empty_like(angles)
     # a calibrated model with Hayati's β on joint 3 runs the general block path, the
@@ -231,6 +236,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         "identification Jacobian": lambda: identification_jacobian(model, Q[:n_id]),
         "identification Jacobian out=": lambda: identification_jacobian(model, Q[:n_id],
                                                                         out=id_out),
+        # A/B: the same kernel into the same out=, written through the caches
+        key_cached: lambda: _kernels.identification_chain(
+            Q[:n_id], prog.rows, prog.ends, prog.groups, prog.fixed, id_out, False),
         f"identification Jacobian out=, {cores} threads": lambda: identification_jacobian(
             model, Q[:n_id], out=id_out, threads=cores),
         "limit: sin+cos alone": lambda: _sincos_only(angles, trig),
@@ -270,6 +278,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
     J_id = identification_jacobian(model, Q[:n_id])
     residual["identification Jacobian out="] = float(np.abs(
         identification_jacobian(model, Q[:n_id], out=np.empty_like(J_id)) - J_id).max())
+    _kernels.identification_chain(Q[:n_id], prog.rows, prog.ends, prog.groups, prog.fixed,
+                                  id_out, False)
+    residual[key_cached] = float(np.abs(id_out - J_id).max())
     residual[f"identification Jacobian out=, {cores} threads"] = float(np.abs(
         identification_jacobian(model, Q[:n_id], threads=cores) - J_id).max())
     times = interleaved(routes, rounds)
@@ -324,6 +335,10 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
                     f"rate of its {48 * model.n_joints} B per pose ({fmt_rate(geo_limit)}), "
                     f"{100 * rate['geometric Jacobian'] / trig_poses:.0f} % of the "
                     "sin/cos-only rate", "", "", "", None))
+    rows.append(Row(name, "identification Jacobian out=: streaming stores vs through the caches",
+                    f"{rate['identification Jacobian out='] / rate[key_cached]:.2f}× (result "
+                    f"{id_out.nbytes / 2**20:.0f} MiB, last-level cache "
+                    f"{last_level_cache_bytes() / 2**20:.0f} MiB)", "", "", "", None))
     id_limit, id_fresh = rate["limit: write (N,6,P)"], rate["limit: write (N,6,P), fresh array"]
     rows.append(Row(name, "distance to the limits: identification Jacobian, one thread",
                     f"out=: {100 * rate['identification Jacobian out='] / id_limit:.0f} % of the "
