@@ -241,6 +241,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
             Q[:n_id], prog.rows, prog.ends, prog.groups, prog.fixed, id_out, False),
         f"identification Jacobian out=, {cores} threads": lambda: identification_jacobian(
             model, Q[:n_id], out=id_out, threads=cores),
+        # a calibration's size: the result (2 MB) stays in the cache
+        "identification Jacobian out=, 10 × 1000 poses": lambda: [identification_jacobian(
+            model, Q[:1000], out=id_out[:1000]) for _ in range(10)],
         "limit: sin+cos alone": lambda: _sincos_only(angles, trig),
         f"limit: sin+cos alone, {cores} threads": lambda: _threads.run_slices(
             lambda a, b: _sincos_only(angles[a:b], trig[a:b]), len(angles), cores),
@@ -251,6 +254,7 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
     }
     work = {"pinocchio loop": n_pin}
     work.update({k: n_id for k in routes if "identification" in k or "(N,6,P)" in k})
+    work["identification Jacobian out=, 10 × 1000 poses"] = 10_000
     residual = {
         "fk": pose_residual(fk(model, Q), ref),
         "fk out=": pose_residual(fk(model, Q, out=np.empty((n, 4, 4))), ref),
@@ -300,8 +304,8 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         else:
             what = f"min {fmt_rate(m / min(v))}, median {fmt_rate(m / float(np.median(v)))}"
         print(f"  {key:34s} {what}{res_text}")
-        rows.append(Row(name, key + ("" if m == n else f" (N = {m})"), what + res_text,
-                        "", "", "", None))
+        label = key if m == n or "×" in key else f"{key} (N = {m})"
+        rows.append(Row(name, label, what + res_text, "", "", "", None))
     one = rate["fk out="]
     targets = [
         ("FK one thread, N = 1e5, out= (poses/s)", one, "≥ 18 M/s", one >= 18e6),
@@ -318,6 +322,9 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         ("identification Jacobian, one thread, out= (/s)",
          rate["identification Jacobian out="], "≥ 3 M/s",
          rate["identification Jacobian out="] >= 3e6),
+        ("identification Jacobian, one thread, out=, 1000 poses (result in cache) (/s)",
+         rate["identification Jacobian out=, 10 × 1000 poses"], "≥ 3 M/s",
+         rate["identification Jacobian out=, 10 × 1000 poses"] >= 3e6),
     ]
     trig_poses = rate["limit: sin+cos alone"]  # the 6 sin+cos pairs of a 6-axis pose
     # what the cores give pure arithmetic (no memory traffic), next to what FK gets
