@@ -244,8 +244,8 @@ def streams(nbytes: int) -> bool:
     leave before anything reads it (written through the caches, each line is first
     read from memory, then evicted). Measured with the identification Jacobian (2 kB
     per pose) on a 2-core machine with a 16 MiB L3: through the caches faster up to a
-    3.8 MiB result, streaming from 7.7 MiB on, 1.3–1.5× at 38 MiB
-    (``benchmarks/RESULTS.md``)."""
+    3.8 MiB result, streaming from 7.7 MiB on; at 38 MiB 1.0–1.6× (medians 1.0–1.3×)
+    in eight interleaved A/Bs (``benchmarks/RESULTS.md``)."""
     return nbytes > last_level_cache_bytes() // 4
 
 
