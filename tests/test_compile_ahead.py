@@ -27,7 +27,7 @@ def _cannot_start(*args: Any, **kwargs: Any) -> None:
 
 def _kernels_compiled() -> list[str]:
     kernels = list(compile_ahead._kernels_of(robometry.load_robot("abb-irb1410")))
-    assert {_kernels.fk_one_mdh, _kernels.rx6_mdh, _kernels.gravity_torques_mdh,
+    assert {_kernels.rx6_mdh, _kernels.gravity_torques_mdh,
             _kernels.identification_chain, row_variants._positions,
             _ik_kernels.ik_spherical} <= set(kernels)
     return [d.__name__ for d in kernels if not d.signatures]

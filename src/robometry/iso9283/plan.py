@@ -191,8 +191,10 @@ def _reachable_cubes(
 def default_region(model: RobotModel) -> tuple[FloatArray, FloatArray]:
     """A search box [m] for :func:`find_cube` in front of the robot, sized by the
     distance of the flange from the base at q = 0 (about the reach)."""
-    reach = float(np.linalg.norm(model.fk(np.zeros(model.n_joints), flange=True)[:3, 3]
-                                 - model.base[:3]))
+    # a batch of one, through the batch kernel that a study compiles anyway: the
+    # one-pose kernel would add 4 CPU-s to a first run's compilation for this one pose
+    flange = model.fk(np.zeros((1, model.n_joints)), flange=True)[0]
+    reach = float(np.linalg.norm(flange[:3, 3] - model.base[:3]))
     lo = model.base[:3] + np.array([0.2 * reach, -0.6 * reach, 0.0])
     hi = model.base[:3] + np.array([1.1 * reach, 0.6 * reach, 1.2 * reach])
     return lo, hi

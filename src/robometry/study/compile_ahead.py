@@ -51,11 +51,10 @@ def _calls(steps: Iterable[Callable[[], object]]) -> None:
 
 
 def _here(model: RobotModel) -> None:
-    """This process's group: forward kinematics (one pose, a batch, positions), gravity,
-    the identification Jacobian."""
+    """This process's group: forward kinematics (a batch, positions; a study makes no
+    one-pose call), gravity, the identification Jacobian."""
     q = np.repeat(0.5 * (model.q_min + model.q_max)[None], 2, axis=0)
-    _calls([lambda: fk(model, q[0].copy()), lambda: fk(model, q),
-            lambda: fk(model, q, positions=True),
+    _calls([lambda: fk(model, q), lambda: fk(model, q, positions=True),
             lambda: gravity_torques(model, q, Payload(1.0, np.zeros(3))),
             lambda: identification_jacobian(model, q[:2])])
 
@@ -78,7 +77,7 @@ def _kernels_of(model: RobotModel) -> Iterable[Any]:
     """The dispatchers the two groups compile."""
     batch = ((_kernels.rx6_mdh,) if kernel_chain(model, model.q_min, None).rx6
              else (_kernels.fk_mdh, _kernels.fk_positions_mdh))
-    yield from (_kernels.fk_one_mdh, *batch,
+    yield from (*batch,
                 _kernels.gravity_torques_mdh, _kernels.identification_chain,
                 row_variants._positions)
     kind = ik_solver_kind(model)
