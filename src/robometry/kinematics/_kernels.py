@@ -19,7 +19,9 @@ sin/cos come from an inlined branch-free polynomial (:func:`_sincos`), about 5×
 cheaper than libm's calls and vectorisable where a loop allows. A large result is
 written at memory speed (a pose's 128 bytes take about as long as its chain): the
 kernels ask for each block's result lines (:func:`_prefetch_result`) before its chain
-runs, so that they arrive meanwhile instead of stalling the stores.
+runs, so that they arrive meanwhile instead of stalling the stores. The identification
+Jacobian's result (2 kB a pose) goes past the caches instead where it is larger than
+they are (streaming stores, :func:`_stream_intrinsic`).
 """
 
 from __future__ import annotations
