@@ -230,6 +230,7 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
         "RTB ets().eval": lambda: ets.eval(Q),
         "pinocchio loop": pin_loop,
         "geometric Jacobian": lambda: geometric_jacobian(model, Q),
+        "geometric Jacobian out=": lambda: geometric_jacobian(model, Q, out=jac_out),
         "geometric Jacobian, general path (β3 ≠ 0)": lambda: geometric_jacobian(general, Q),
         f"geometric Jacobian, {cores} threads": lambda: geometric_jacobian(model, Q,
                                                                             threads=cores),
@@ -272,6 +273,8 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
                       for q in Q[:500]])
     residual["geometric Jacobian"] = float(np.abs(Jg - J_pin).max())
+    residual["geometric Jacobian out="] = float(np.abs(  # the whole batch: streamed
+        geometric_jacobian(model, Q, out=jac_out)[:500] - J_pin).max())
     axes, origins = joint_axes(general, Q[:500])  # [z_j × (p − o_j); z_j] from NumPy
     lever = fk(general, Q[:500])[:, None, :3, 3] - origins
     J_ref = np.concatenate([np.swapaxes(np.cross(axes, lever), 1, 2), np.swapaxes(axes, 1, 2)], 1)
@@ -317,6 +320,8 @@ def bench_batched(name: str, model: RobotModel, ets: Any, Q: np.ndarray, rounds:
          "≥ 1.7× on 2 free cores", rate[f"fk out=, {cores} threads"] / one >= 1.7),
         ("geometric Jacobian, one thread (/s)", rate["geometric Jacobian"], "≥ 10 M/s",
          rate["geometric Jacobian"] >= 10e6),
+        ("geometric Jacobian, one thread, out= (/s)", rate["geometric Jacobian out="],
+         "≥ 10 M/s", rate["geometric Jacobian out="] >= 10e6),
         ("identification Jacobian, one thread, fresh result (/s)",
          rate["identification Jacobian"], "≥ 3 M/s", rate["identification Jacobian"] >= 3e6),
         ("identification Jacobian, one thread, out= (/s)",

@@ -277,6 +277,29 @@ def test_identification_streamed_result_is_the_cached_one(monkeypatch: pytest.Mo
     np.testing.assert_array_equal(identification_jacobian(abb, q[:7]), J[:7])
 
 
+def test_six_row_results_streamed_are_the_cached_ones(monkeypatch: pytest.MonkeyPatch
+                                                       ) -> None:
+    # poses and Jacobians into an out= beyond a quarter of the last-level cache go out
+    # by streaming stores (a Jacobian made in a scratch first): the same numbers
+    fk_module = sys.modules["robometry.kinematics.fk"]
+    ur5 = robometry.load_robot("ur5")
+    q = random_q(ur5, _threads.MIN_PARALLEL + _kernels.BLOCK + 5, seed=9)
+    assert kernel_chain(ur5, q, None).rx6
+    T, J = fk(ur5, q), geometric_jacobian(ur5, q)
+    monkeypatch.setattr(fk_module, "last_level_cache_bytes", lambda: 0)
+    for threads in (1, 2):
+        out_T, out_J = np.full_like(T, np.nan), np.full_like(J, np.nan)
+        assert fk(ur5, q, out=out_T, threads=threads) is out_T
+        assert geometric_jacobian(ur5, q, out=out_J, threads=threads) is out_J
+        np.testing.assert_array_equal(out_T, T)
+        np.testing.assert_array_equal(out_J, J)
+        np.testing.assert_array_equal(np.signbit(out_J), np.signbit(J))
+    pos = np.full((len(q), 3), np.nan)  # points: never streamed, the same either way
+    np.testing.assert_array_equal(fk(ur5, q, positions=True, out=pos), T[:, :3, 3])
+    with pytest.raises(KinematicsError, match="out= must be"):
+        geometric_jacobian(ur5, q[:3], out=np.empty((3, 6, 5)))
+
+
 def test_cache_sizes_are_read_in_sysfs_units() -> None:
     fk_module = sys.modules["robometry.kinematics.fk"]
     assert fk_module._cache_bytes("512K\n") == 512 * 1024

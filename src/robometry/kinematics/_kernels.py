@@ -480,14 +480,16 @@ def _rx6_block(st, m, qt, C, rec, mode):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
+def rx6_mdh(q, rows, ends, out, mode, stream):  # type: ignore[no-untyped-def]
     """:func:`fk_mdh` (mode :data:`RESULT_POSE`), :func:`fk_positions_mdh`
     (:data:`RESULT_POINT`) or :func:`jacobian_mdh` (:data:`RESULT_JACOBIAN`) for chains of
     six revolute rows with β = 0 (rows (R, 6, ROW), every ``rows[..., 13]`` 0 and
     ``rows[..., 14]`` not: ``PackedChain.rx6``; ends as there), the result in ``out``
     (N, 4, 4), (N, 6, 6) or (N, 3, 1) by the mode (the caller checks both; one array
     type for the three: one compilation). Blocks of any size, also
-    below :data:`SMALL` poses per robot."""
+    below :data:`SMALL` poses per robot. With ``stream`` (a result larger than the
+    caches, see ``fk.streams``) poses and Jacobians are written by streaming stores, in
+    order (a Jacobian made in a (6, 6) scratch first), not prefetched: the same numbers."""
     N = q.shape[0]
     G = N // rows.shape[0]
     qt = np.empty((6, BLOCK))
@@ -496,6 +498,9 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
     pose, jac = mode == RESULT_POSE, mode == RESULT_JACOBIAN
     flat = out.reshape((out.size,))
     size = out.shape[1] * out.shape[2]  # entries per pose
+    stream = stream and (pose or jac)
+    one = np.empty((6, 6))  # a Jacobian's scratch when streamed
+    one_flat = one.reshape((36,))
     for r in range(rows.shape[0]):
         C = (_rx_constants(rows[r]), _start12(ends[r, 1]))
         S = _start12(ends[r, 0])
@@ -504,24 +509,60 @@ def rx6_mdh(q, rows, ends, out, mode):  # type: ignore[no-untyped-def]
             for i in range(m):
                 for j in range(6):
                     qt[j, i] = q[k0 + i, j]
-                if pose or jac:
+                if (pose or jac) and not stream:
                     _prefetch_result(flat, size, k0 + i)
                 # the start read back per pose: were it a constant in the loop below, the
                 # compiler would compute the parts of the chain that do not depend on q
                 # before it, and round them otherwise than the one-pose path does
                 _store(st, i, S)
             _rx6_block(st, m, qt, C, rec, mode)
+            if stream:
+                _stream_block(flat, k0, m, st, rec, jac, one, one_flat)
+                continue
             for i in range(m):
                 o = out[k0 + i]
                 if pose:
                     _put_pose(o, _load(st, i))
                 elif jac:  # as jacobian_mdh
-                    ex, ey, ez = st[9, i], st[10, i], st[11, i]
-                    for j in range(6):
-                        _screw(o, j, rec[j, 0, i], rec[j, 1, i], rec[j, 2, i],
-                               ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i])
+                    _jacobian_of(o, st, rec, i)
                 else:
                     o[0, 0], o[1, 0], o[2, 0] = st[9, i], st[10, i], st[11, i]
+    if stream:
+        _stream_fence()  # type: ignore[call-arg]
+
+
+@njit(inline="always", fastmath={"contract"})
+def _jacobian_of(o, st, rec, i):  # type: ignore[no-untyped-def]
+    """o (6, 6) = the geometric Jacobian of pose i of a block (as jacobian_mdh): from
+    its tool point st[9:12, i] and the joints' axes and origins rec[:, :, i]."""
+    ex, ey, ez = st[9, i], st[10, i], st[11, i]
+    for j in range(6):
+        _screw(o, j, rec[j, 0, i], rec[j, 1, i], rec[j, 2, i],
+               ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i])
+
+
+@njit(inline="always", fastmath={"contract"})
+def _stream_block(flat, k0, m, st, rec, jac, one, one_flat):  # type: ignore[no-untyped-def]
+    """The results of poses k0 … k0 + m − 1 of a block, in order, by streaming stores:
+    a pose's 16 entries as :func:`_put_pose` has them, or its Jacobian made in the
+    scratch ``one`` (6, 6) first (its columns come one at a time). (mypy reads the
+    intrinsic's typing signature.)"""
+    for i in range(m):
+        if jac:
+            _jacobian_of(one, st, rec, i)
+            b = (k0 + i) * 36
+            for t in range(36):
+                _stream_write(flat, b + t, one_flat[t])  # type: ignore[call-arg]
+            continue
+        b = (k0 + i) * 16
+        for r in range(3):
+            _stream_write(flat, b + 4 * r, st[3 * r, i])  # type: ignore[call-arg]
+            _stream_write(flat, b + 4 * r + 1, st[3 * r + 1, i])  # type: ignore[call-arg]
+            _stream_write(flat, b + 4 * r + 2, st[3 * r + 2, i])  # type: ignore[call-arg]
+            _stream_write(flat, b + 4 * r + 3, st[9 + r, i])  # type: ignore[call-arg]
+        for t in range(12, 15):
+            _stream_write(flat, b + t, 0.0)  # type: ignore[call-arg]
+        _stream_write(flat, b + 15, 1.0)  # type: ignore[call-arg]
 
 
 @njit(inline="always")

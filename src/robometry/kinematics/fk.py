@@ -158,11 +158,12 @@ def packed(c: ChainConstants) -> PackedChain:
 
 
 def run_chain(c: PackedChain, q: FloatArray, ends: FloatArray, out: FloatArray,
-              result: int, threads: int | None) -> None:
+              result: int, threads: int | None, stream: bool = False) -> None:
     """The kernel of ``result`` (``_kernels.RESULT_POSE``, ``RESULT_POINT`` or
     ``RESULT_JACOBIAN``) for joint variables q (N, n) into ``out`` ((N, 4, 4), (N, 3) or
     (N, 6, n), C-contiguous), on ``threads`` threads: the six-row register kernel where
-    the chain allows it, else the general one."""
+    the chain allows it, else the general one. ``stream``: poses and Jacobians written
+    past the caches (:func:`streams`; the six-row kernel only)."""
     t = _threads.thread_count(threads)
     if c.rx6:
         if not out.flags.c_contiguous:  # never: a reshaped copy would lose the results
@@ -170,7 +171,7 @@ def run_chain(c: PackedChain, q: FloatArray, ends: FloatArray, out: FloatArray,
         flat = out.reshape(*out.shape[:2], math.prod(out.shape[2:]))  # points: (N, 3, 1)
 
         def kernel(q: FloatArray, rows: FloatArray, ends: FloatArray, o: FloatArray) -> None:
-            _kernels.rx6_mdh(q, rows, ends, o, result)
+            _kernels.rx6_mdh(q, rows, ends, o, result, stream)
 
         _threads.run_split(kernel, q, c.rows, ends, flat, t)
         return
@@ -245,7 +246,10 @@ def streams(nbytes: int) -> bool:
     read from memory, then evicted). Measured with the identification Jacobian (2 kB
     per pose) on a 2-core machine with a 16 MiB L3: through the caches faster up to a
     3.8 MiB result, streaming from 7.7 MiB on; at 38 MiB 1.0–1.6× (medians 1.0–1.3×)
-    in eight interleaved A/Bs (``benchmarks/RESULTS.md``)."""
+    in eight interleaved A/Bs; FK and the geometric Jacobian into 13 and 29 MiB a few
+    % and 5–27 % (``benchmarks/RESULTS.md``). Only into a given ``out``: a fresh
+    result's pages may come from the system as they are touched, zeroed and in the
+    cache, where writing past it loses."""
     return nbytes > last_level_cache_bytes() // 4
 
 
@@ -316,7 +320,8 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
         Return positions (..., 3) only (no rotations: less to compute and to write).
     out
         Optional C-contiguous float64 array of the result's shape to write into (saves
-        the allocation of a large result; returned).
+        the allocation of a large result; returned). One larger than a quarter of the
+        last-level cache is written past the caches (:func:`streams`).
     threads
         Threads for a large batch (default ``ROBOMETRY_THREADS``, else 1; see
         :mod:`robometry.kinematics._threads`). The numbers do not depend on it.
@@ -336,7 +341,7 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
     res = output_array(out, (*lead, 3) if positions else (*lead, 4, 4))
     flat = res.reshape(qb.shape[0], *res.shape[len(lead):])
     run_chain(c, qb, ends, flat, _kernels.RESULT_POINT if positions else _kernels.RESULT_POSE,
-              threads)
+              threads, out is not None and streams(res.nbytes))
     return res
 
 

@@ -38,18 +38,21 @@ from robometry.spatial import FloatArray, roty, rotz
 
 def geometric_jacobian(model: RobotModel, q: ArrayLike, *, flange: bool = False,
                        kinematic_vectors: ArrayLike | None = None,
+                       out: FloatArray | None = None,
                        threads: int | None = None) -> FloatArray:
     """Geometric Jacobian (..., 6, n) of the measuring point (or flange) in the base
     frame: ``[v; ω] = J q̇`` with v [m/s] and ω [rad/s] for q̇ [rad/s] (a prismatic
     joint's column, ``[z_j; 0]``, is per m/s).
-    ``kinematic_vectors`` (R, P): R variants of the model, and ``threads``, as in
-    :func:`fk`."""
+    ``kinematic_vectors`` (R, P): R variants of the model, ``out`` (a C-contiguous
+    float64 array of the result's shape, returned) and ``threads``, as in :func:`fk`."""
     qa = np.asarray(q, dtype=np.float64)
     c = kernel_chain(model, qa, kinematic_vectors)
     qb, lead = as_joint_batch(model, qa)
-    out = np.empty((qb.shape[0], 6, model.n_joints))
-    run_chain(c, qb, c.flange if flange else c.tool, out, _kernels.RESULT_JACOBIAN, threads)
-    return out.reshape(*lead, 6, model.n_joints)
+    res = output_array(out, (*lead, 6, model.n_joints))
+    run_chain(c, qb, c.flange if flange else c.tool,
+              res.reshape(qb.shape[0], 6, model.n_joints), _kernels.RESULT_JACOBIAN, threads,
+              out is not None and streams(res.nbytes))
+    return res
 
 
 def point_jacobian(model: RobotModel, q: ArrayLike, link: int, point_m: ArrayLike) -> FloatArray:
