@@ -11,6 +11,8 @@ paper's Table 3 spreads; RTB has no β):
   thread and on every core (``threads=``);
 * ``ik seeded``: one solution nearest a seed (the true joints + 0.05 rad noise);
 * ``ik unseeded``: one solution, no seed;
+* ``ik seeded, one target per call``: a Python loop of single-target calls over the
+  subset RTB's loop takes (what a user's control code pays per pose);
 * RTB ``ik_LM`` and ``ik_NR`` seeded (q0 = the same seed) and unseeded (RTB's random
   restarts), a Python loop over a subset of the targets (scaled to a rate).
 
@@ -96,6 +98,7 @@ def own_branch_found(q_true: np.ndarray, sol_q: np.ndarray, valid: np.ndarray) -
 
 
 FAST_ONLY = "ik_all, fast path only (A/B: missed-branch search off)"
+ONE_CALL = "ik seeded, one target per call"
 
 
 def without_fallback(fn: Callable[[], Any]) -> Any:
@@ -150,14 +153,17 @@ def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
     }
     if kind == "calibrated":  # A/B: the same call with the missed-branch search off
         routes[FAST_ONLY] = lambda: without_fallback(lambda: ik_all(model, T, threads=1))
+    n_one = min(n, n_rtb)  # a loop of single calls, as RTB's
     routes |= {
         "ik seeded": lambda: ik(model, T, seed=seed, threads=1),
         "ik unseeded": lambda: ik(model, T, threads=1),
+        ONE_CALL: lambda: [ik(model, T[k], seed=seed[k], threads=1) for k in range(n_one)],
     }
     for method in ("ik_LM", "ik_NR"):
         routes[f"RTB {method} seeded"] = lambda m=method: rtb_loop(ets, m, Tr, seed_r)
         routes[f"RTB {method} unseeded"] = lambda m=method: rtb_loop(ets, m, Tr, None)
     counts = {k: (n_rtb if k.startswith("RTB") else n) for k in routes}
+    counts[ONE_CALL] = n_one
     # every route's accuracy, checked once
     checks: dict[str, str] = {}
     summary: dict[str, float] = {}
@@ -189,6 +195,11 @@ def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
         qs = fn()  # raises UnreachableError if any target is not solved
         ep, er = residual(model, qs, T)
         checks[key] = f"100% solved; max residual {ep:.1e} m / {er:.1e} rad"
+    qs = np.array(routes[ONE_CALL]())
+    ep, er = residual(model, qs, T[:n_one])
+    batch = ik(model, T[:n_one], seed=seed[:n_one])
+    checks[ONE_CALL] = (f"100% solved; max residual {ep:.1e} m / {er:.1e} rad; the same "
+                        f"q as the batch: {np.array_equal(qs, batch)}")
     for key in routes:
         if not key.startswith("RTB"):
             continue
@@ -205,7 +216,7 @@ def bench(name: str, kind: str, n: int, n_rtb: int, rounds: int, cores: int
         r_min, r_med = counts[key] / min(ts), counts[key] / float(np.median(ts))
         vs = ""
         if not key.startswith("RTB") and key != FAST_ONLY:
-            how = "seeded" if key == "ik seeded" else "unseeded"
+            how = "seeded" if key.startswith("ik seeded") else "unseeded"
             vs = ", ".join(f"{ref[key] / ref[f'RTB {m} {how}']:.1f}× RTB {m} {how}"
                            for m in ("ik_LM", "ik_NR"))
         if key == FAST_ONLY:

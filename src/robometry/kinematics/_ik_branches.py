@@ -237,23 +237,28 @@ def _beyond_limits(q: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
     return np.asarray(np.nan_to_num(out, nan=0.0).max(axis=1))
 
 
+_PAIR_A, _PAIR_B = np.triu_indices(8, 1)  # the 28 pairs of branches a < b
+_DUPLICATE_ROWS = 1024  # targets compared at a time
+
+
 def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """(N, 8): solved branches whose solution an earlier branch of the target holds
-    (every joint within :data:`_SAME`, mod 2π); the first joint finds the candidates."""
+    (every joint within :data:`_SAME`, mod 2π); the first joint finds the candidate
+    targets. All 28 pairs at once, and only those of two solved branches: a few array
+    operations whatever the batch (a single target's search costs microseconds, not a
+    loop over the pairs)."""
     dup = np.zeros_like(ok)
-    t1 = np.ascontiguousarray(q[:, :, 0].T)  # (8, N): contiguous rows, fast to compare
-    close = np.zeros(q.shape[0], dtype=bool)
+    flat = q.reshape(-1, q.shape[-1])  # branch (row, a) is flat[8 · row + a]
     with np.errstate(invalid="ignore"):
-        for a in range(8):
-            for b in range(a + 1, 8):
-                d1 = np.abs(t1[a] - t1[b])
-                close |= (d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)
-    rows = np.flatnonzero(close)
-    for a in range(8):
-        for b in range(a + 1, 8):
-            both = rows[ok[rows, a] & ok[rows, b]]
-            same = np.abs(wrap(q[both, a] - q[both, b])).max(axis=-1) < _SAME
-            dup[both[same], b] = True
+        for c in range(0, q.shape[0], _DUPLICATE_ROWS):  # the temporaries stay in cache
+            t1 = np.ascontiguousarray(q[c:c + _DUPLICATE_ROWS, :, 0].T)  # (8, rows)
+            okT = np.ascontiguousarray(ok[c:c + _DUPLICATE_ROWS].T)
+            d1 = np.abs(t1[_PAIR_A] - t1[_PAIR_B])  # (28, rows)
+            close = ((d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)).any(axis=0)
+            pairs, rows = np.nonzero(close & okT[_PAIR_A] & okT[_PAIR_B])
+            a, b = 8 * (c + rows) + _PAIR_A[pairs], 8 * (c + rows) + _PAIR_B[pairs]
+            same = np.abs(wrap(flat[a] - flat[b])).max(axis=-1) < _SAME
+            dup.reshape(-1)[b[same]] = True
     return dup
 
 

@@ -395,6 +395,8 @@ def _fold_partners(
     again from the first's mirror image through the fold. The two solutions then go to
     the branches by the side of the fold their angle lies on (t = psi ± δ with the
     closed form's signs)."""
+    if not (start_code >= _k.CODE_CLIPPED).any():  # no clipped start: no fold (the usual)
+        return
     plan = _plan(model)
     sig = plan.args[-2]
     for level, mask, joint in _FOLD_PAIRS:
