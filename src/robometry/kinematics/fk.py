@@ -320,8 +320,9 @@ def fk(model: RobotModel, q: ArrayLike, *, flange: bool = False,
         Return positions (..., 3) only (no rotations: less to compute and to write).
     out
         Optional C-contiguous float64 array of the result's shape to write into (saves
-        the allocation of a large result; returned). One larger than a quarter of the
-        last-level cache is written past the caches (:func:`streams`).
+        the allocation of a large result; returned). Poses into one larger than a
+        quarter of the last-level cache go past the caches where the six-row kernel
+        computes them (:func:`streams`; the same numbers).
     threads
         Threads for a large batch (default ``ROBOMETRY_THREADS``, else 1; see
         :mod:`robometry.kinematics._threads`). The numbers do not depend on it.
