@@ -86,8 +86,8 @@ def _no_prefetch(flat: object, index: int) -> None:
     """Python stands in for the hint where numba's JIT is switched off."""
 
 
-_prefetch_write = (_no_prefetch if getattr(numba_config, "DISABLE_JIT", False)
-                   else _prefetch_intrinsic)
+_JIT_OFF = getattr(numba_config, "DISABLE_JIT", False)
+_prefetch_write = _no_prefetch if _JIT_OFF else _prefetch_intrinsic
 
 
 _X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
@@ -136,7 +136,6 @@ def _no_fence() -> None:
     """Python stands in for the fence where numba's JIT is switched off."""
 
 
-_JIT_OFF = getattr(numba_config, "DISABLE_JIT", False)
 _stream_write = _no_stream if _JIT_OFF else _stream_intrinsic
 _stream_fence = _no_fence if _JIT_OFF else _stream_fence_intrinsic
 
@@ -825,6 +824,7 @@ def identification_chain(q, rows, ends, groups, fixed, out, stream):  # type: ig
     qt = np.empty((n, B))
     st = np.empty((12, BLOCK))
     fr = np.empty((n + 1, 12, B))  # F_0 (the base) … F_n
+    J = one if stream else out  # where each pose's result is made
     start, tl = ends[0], ends[1]
     for t in range(12):
         for i in range(B):
@@ -834,7 +834,6 @@ def identification_chain(q, rows, ends, groups, fixed, out, stream):  # type: ig
         _chain_block(q, k0, m, rows, start, qt, st, fr[1:], flat, 0 if stream else size)
         last = fr[n]
         for i in range(m):
-            J = one if stream else out
             k = 0 if stream else k0 + i
             r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = _load(last, i)
             ex = r00 * tl[9] + r01 * tl[10] + r02 * tl[11] + px  # the measuring point p
