@@ -247,7 +247,7 @@ def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     targets. All 28 pairs at once, and only those of two solved branches: a few array
     operations whatever the batch (a single target's search costs microseconds, not a
     loop over the pairs)."""
-    dup = np.zeros_like(ok)
+    dup = np.zeros(ok.shape, dtype=bool)  # C order: written through its flat view
     flat = q.reshape(-1, q.shape[-1])  # branch (row, a) is flat[8 · row + a]
     with np.errstate(invalid="ignore"):
         for c in range(0, q.shape[0], _DUPLICATE_ROWS):  # the temporaries stay in cache
