@@ -544,8 +544,10 @@ def _jacobian_of(o, st, rec, i):  # type: ignore[no-untyped-def]
 def _stream_block(flat, k0, m, st, rec, jac, one, one_flat):  # type: ignore[no-untyped-def]
     """The results of poses k0 … k0 + m − 1 of a block, in order, by streaming stores:
     a pose's 16 entries as :func:`_put_pose` has them, or its Jacobian made in the
-    scratch ``one`` (6, 6) first (its columns come one at a time). (mypy reads the
-    intrinsic's typing signature.)"""
+    scratch ``one`` (6, 6) first (its columns come one at a time). A pose goes straight
+    from the block: made by :func:`_put_pose` in the scratch too and copied by one loop
+    of variable length with the Jacobian's, FK ran 3.5× slower (measured). (mypy reads
+    the intrinsic's typing signature.)"""
     for i in range(m):
         if jac:
             _jacobian_of(one, st, rec, i)
