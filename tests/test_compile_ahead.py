@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 import robometry
-from robometry.kinematics import _ik_kernels, _kernels, row_variants
+from robometry.kinematics import _ik_kernels, _kernels
 from robometry.study import compile_ahead
 
 
@@ -28,8 +28,7 @@ def _cannot_start(*args: Any, **kwargs: Any) -> None:
 def _kernels_compiled() -> list[str]:
     kernels = list(compile_ahead._kernels_of(robometry.load_robot("abb-irb1410")))
     assert {_kernels.rx6_mdh, _kernels.gravity_torques_mdh,
-            _kernels.identification_chain, row_variants._positions,
-            _ik_kernels.ik_spherical} <= set(kernels)
+            _kernels.identification_chain, _ik_kernels.ik_spherical} <= set(kernels)
     return [d.__name__ for d in kernels if not d.signatures]
 
 

@@ -23,6 +23,7 @@ from robometry.kinematics import (
     joint_axes,
     link_frames,
     point_jacobian,
+    row_variants,
 )
 from robometry.kinematics.row_variants import variant_positions
 from robometry.robot.convert import dh_to_mdh, mdh_to_dh
@@ -217,7 +218,9 @@ def test_gravity_forces_are_minus_the_gradient_of_potential_energy(
     np.testing.assert_allclose(tau[:, 0], total * axes[:, 0] @ gv, rtol=1e-12)
 
 
-def test_one_row_variants_of_a_chain_with_prismatic_joints(model: RobotModel) -> None:
+def test_one_row_variants_of_a_chain_with_prismatic_joints(
+        model: RobotModel, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(row_variants, "FUSED_MIN", 0)  # the fused kernel at any size
     V = np.repeat(model.kinematic_vector()[None], len(model.kinematic_vector()), axis=0)
     V[np.arange(len(V)), np.arange(len(V))] += 1e-3
     q = random_q(model, 80, 11)

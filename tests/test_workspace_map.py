@@ -5,10 +5,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 import robometry
 from robometry.analysis.sensitivity import PAPER_PARAMETERS, joint_parallel_to_gravity
-from robometry.analysis.workspace import workspace_map
+from robometry.analysis.workspace import WorkspaceMap, map_patterns, workspace_map
 from robometry.kinematics.fk import fk
 from robometry.kinematics.row_variants import variant_positions
 from robometry.simulation.errors import load_errors
@@ -102,3 +103,32 @@ def test_map_without_kinematic_or_stiffness_errors_leaves_those_columns_nan() ->
             if (name.startswith("k") and name[1:].isdigit()) == nan_in_stiffness:
                 assert np.isnan(wmap.sensitivity[:, j]).all(), name
         assert np.isfinite(wmap.sensitivity).any()
+
+
+def test_patterns_of_a_parameter_without_effect_and_of_ties() -> None:
+    """A map zero to rounding is "no effect", not a pattern of its noise; ranks of tied
+    values are shared, so the correlations do not depend on the order of the rows."""
+    abb = robometry.load_robot("abb-irb1410")
+    rng = np.random.default_rng(8)
+    q = rng.uniform(abb.q_min, abb.q_max, size=(400, 6))
+    positions = fk(abb, q, positions=True)
+    reach = np.hypot(positions[:, 0], positions[:, 1])
+    S = np.stack([rng.normal(0.0, 1e-17, 400) ** 2,  # rounding only
+                  np.full(400, 2e-5),  # the same everywhere
+                  1e-5 * reach,  # grows away from the base axis
+                  np.round(1e-5 * reach, 7)], axis=1)  # the same, with ties
+    names = ("theta6", "d1", "theta1", "alpha1")
+    patterns = map_patterns(WorkspaceMap(q, positions, names, S), abb)
+    by = {p.parameter: p for p in patterns}
+    assert by["theta6"].pattern == "no effect (zero everywhere)"
+    assert (by["theta6"].cv, by["theta6"].rho_axis) == (0.0, 0.0)
+    assert by["d1"].pattern == "uniform (equal everywhere)" and by["d1"].rho_axis == 0.0
+    assert by["theta1"].pattern == "larger farther from the base z axis"
+    assert by["theta1"].rho_axis == pytest.approx(1.0)
+    order = rng.permutation(400)
+    again = map_patterns(WorkspaceMap(q[order], positions[order], names, S[order]), abb)
+    for a, b in zip(patterns, again, strict=True):
+        assert a.pattern == b.pattern
+        np.testing.assert_allclose([a.rho_axis, a.rho_centre, a.rho_height, a.rho_mid_height],
+                                   [b.rho_axis, b.rho_centre, b.rho_height, b.rho_mid_height],
+                                   rtol=0, atol=1e-12)

@@ -151,22 +151,33 @@ class MapPattern:
 
 
 def _rank(x: FloatArray) -> FloatArray:
-    r = np.empty(len(x))
-    r[np.argsort(x, kind="stable")] = np.arange(len(x))
-    return r
+    """Ranks 0 … N − 1 of x, tied values sharing the mean of their ranks (Spearman's
+    convention: the correlation then does not depend on the order of the rows)."""
+    _, inverse, counts = np.unique(x, return_inverse=True, return_counts=True)
+    return (np.cumsum(counts) - 0.5 * (counts + 1))[inverse]
 
 
 def _spearman(x: FloatArray, y: FloatArray) -> float:
     rx, ry = _rank(x), _rank(y)
+    if np.ptp(rx) == 0.0 or np.ptp(ry) == 0.0:  # one value throughout: no order to follow
+        return 0.0
     c = np.corrcoef(rx, ry)[0, 1]
     return float(c) if np.isfinite(c) else 0.0
 
 
+NO_EFFECT_M = 1e-12
+"""A map no larger than this everywhere [m] is a parameter that does not move the
+measuring point (θ6 with the point on axis 6): zero but for the rounding of the
+positions (about 1e-16 m per metre of reach), far below any measurement."""
+
+
 def map_patterns(wmap: WorkspaceMap, model: RobotModel, *, uniform_cv: float = 0.05,
                  strong: float = 0.5) -> list[MapPattern]:
-    """Per parameter: "uniform" when the coefficient of variation is below
+    """Per parameter: "no effect" when its map is zero to rounding
+    (:data:`NO_EFFECT_M`), "uniform" when the coefficient of variation is below
     ``uniform_cv``, else the feature with the strongest rank correlation (at least
-    ``strong``) named with its sign, else "no simple pattern" (paper Tables 13–14)."""
+    ``strong``) named with its sign, else "no simple pattern" (paper Tables 13–14).
+    A map without effect has cv and correlations 0: those of its rounding are noise."""
     p = wmap.positions - model.base[:3]
     axis = np.hypot(p[:, 0], p[:, 1])
     shoulder = model.link_frames(np.zeros(model.n_joints))[min(2, model.n_joints), :3, 3]
@@ -187,6 +198,10 @@ def map_patterns(wmap: WorkspaceMap, model: RobotModel, *, uniform_cv: float = 0
         if not np.all(np.isfinite(s)):
             continue
         mean = float(np.mean(s))
+        if np.max(np.abs(s)) <= NO_EFFECT_M:
+            out.append(MapPattern(name, mean, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                  "no effect (zero everywhere)"))
+            continue
         cv = float(np.std(s) / mean) if mean > 0 else 0.0
         rho = {"axis": _spearman(s, axis), "centre": _spearman(s, centre),
                "height": _spearman(s, height), "mid": _spearman(s, mid)}

@@ -728,14 +728,13 @@ def gravity_torques_mdh(q, off, M, pA, slide, base, mass, cog_all, load_mass, lp
                 Mj = M[r, j]
                 pa0, pa1, pa2, offj = pA[r, j, 0], pA[r, j, 1], pA[r, j, 2], off[r, j]
                 x = qt[j]
+                m9 = (Mj[0, 0], Mj[0, 1], Mj[0, 2], Mj[1, 0], Mj[1, 1], Mj[1, 2],
+                      Mj[2, 0], Mj[2, 1], Mj[2, 2])
                 if slide[j]:
-                    for i in range(m):
-                        _store(st, i, _joint(_load(st, i), x[i], offj, Mj, pA[r, j], True))
+                    _slide_block(st, m, x, offj, m9, pa0, pa1, pa2)
                 elif Mj[0, 0] == 1.0 and Mj[0, 2] == 0.0:
                     _turn_rx_block(st, m, x, offj, Mj[1, 1], Mj[2, 1], pa0, pa1, pa2)
                 else:
-                    m9 = (Mj[0, 0], Mj[0, 1], Mj[0, 2], Mj[1, 0], Mj[1, 1], Mj[1, 2],
-                          Mj[2, 0], Mj[2, 1], Mj[2, 2])
                     _turn_m_block(st, m, x, offj, m9, pa0, pa1, pa2)
                 rec = zoc[j]
                 g0, g1, g2 = cog[j, 0], cog[j, 1], cog[j, 2]

@@ -6,7 +6,8 @@ variant differs in one row of the modified D-H chain (or in the base, or the too
 its position is P_j · row'_j(q_j) · s_j: the nominal chain's pose P_j before row j and
 the measuring point s_j seen from the frame after it, both shared by every variant.
 One pass over the chain and one row per variant replace a whole chain per variant.
-Variants that differ in more than one row run through :func:`~robometry.kinematics.fk.fk`.
+Variants that differ in more than one row run through :func:`~robometry.kinematics.fk.fk`,
+as do all of them where the work is small (:data:`FUSED_MIN`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,12 @@ from robometry.spatial import FloatArray
 
 BASE = -1
 """Row index of a variant that differs in the base frame; ``n`` is the tool."""
+
+FUSED_MIN = 1 << 17
+"""Variant positions (variants × configurations) per call from which the fused kernel
+runs. Below it every variant runs through the batched FK, which every study compiles
+anyway: about 2.2× the fused kernel's time there (2000 configurations × 30 variants:
+6.8 ms against 2.5 ms), while a first run spends some 8 s compiling the fused kernel."""
 
 
 @njit(inline="always", fastmath={"contract"})
@@ -199,15 +206,18 @@ def variant_positions(model: RobotModel, q: ArrayLike,
     variant, to rounding."""
     v = vectors if isinstance(vectors, VariantChain) else variant_chain(model, vectors)
     qb, lead = as_joint_batch(model, q)
-    out = np.empty((len(v.vectors), len(qb), 3))
-    if len(v.single):
+    R = len(v.vectors)
+    fused = v.single if R * len(qb) >= FUSED_MIN else v.single[:0]
+    rest = np.setdiff1d(np.arange(R), fused)  # through the batched FK
+    out = np.empty((R, len(qb), 3))
+    if len(fused):
         # every variant one-row (the usual case): the kernel writes the result itself
-        part = out if len(v.single) == len(out) else np.empty((len(v.single), len(qb), 3))
+        part = out if len(fused) == R else np.empty((len(fused), len(qb), 3))
         nominal = _cached(model)
         _positions(qb, nominal.rows[0], nominal.tool[0], v.which, v.rows, v.ends, part)
         if part is not out:
-            out[v.single] = part
-    if len(v.multi):
-        out[v.multi] = fk(model, np.broadcast_to(qb, (len(v.multi), *qb.shape)),
-                          kinematic_vectors=v.vectors[v.multi], positions=True)
-    return out.reshape(len(v.vectors), *lead, 3)
+            out[fused] = part
+    if len(rest):
+        out[rest] = fk(model, np.broadcast_to(qb, (len(rest), *qb.shape)),
+                       kinematic_vectors=v.vectors[rest], positions=True)
+    return out.reshape(R, *lead, 3)

@@ -30,11 +30,12 @@ from typing import Any
 import numpy as np
 
 from robometry.errors import RobometryError
-from robometry.kinematics import _ik_kernels, _kernels, row_variants
+from robometry.kinematics import _ik_kernels, _kernels
 from robometry.kinematics.fk import fk, kernel_chain
 from robometry.kinematics.ik import ik_all, ik_solver_kind
 from robometry.kinematics.jacobian import identification_jacobian
 from robometry.robot import RobotModel, load_robot
+from robometry.spatial import FloatArray
 from robometry.stiffness import Payload, gravity_torques
 
 CHILD_TIMEOUT_S = 600.0
@@ -51,35 +52,38 @@ def _calls(steps: Iterable[Callable[[], object]]) -> None:
 
 
 def _here(model: RobotModel) -> None:
-    """This process's group: forward kinematics (a batch, positions; a study makes no
-    one-pose call), gravity, the identification Jacobian."""
-    q = np.repeat(0.5 * (model.q_min + model.q_max)[None], 2, axis=0)
-    _calls([lambda: fk(model, q), lambda: fk(model, q, positions=True),
-            lambda: gravity_torques(model, q, Payload(1.0, np.zeros(3))),
-            lambda: identification_jacobian(model, q[:2])])
+    """This process's group: gravity and the identification Jacobian (they share the
+    block kernels of the general chain)."""
+    q = _two_poses(model)
+    _calls([lambda: gravity_torques(model, q, Payload(1.0, np.zeros(3))),
+            lambda: identification_jacobian(model, q)])
 
 
 def _child_group(model: RobotModel) -> None:
-    """The child's group: the closed-form IK (where the arm has one) and the
-    one-parameter variants' positions of the workspace maps."""
-    q = np.repeat(0.5 * (model.q_min + model.q_max)[None], 2, axis=0)
-    vectors = np.repeat(model.kinematic_vector()[None], 2, axis=0)
-    vectors[0, 0] += 1e-6
-    steps: list[Callable[[], object]] = [
-        lambda: row_variants.variant_positions(model, q, vectors)]
+    """The child's group: forward kinematics (a batch, poses and positions; a study
+    makes no one-pose call) and the closed-form IK, where the arm has one. (A study's
+    workspace maps run their one-parameter variants through the batched FK unless they
+    are large, ``row_variants.FUSED_MIN``: the fused kernel is left to the maps that
+    use it.)"""
+    q = _two_poses(model)
+    steps: list[Callable[[], object]] = [lambda: fk(model, q),
+                                         lambda: fk(model, q, positions=True)]
     if ik_solver_kind(model) is not None:
-        steps.insert(0, lambda: ik_all(model, np.repeat(np.eye(4)[None], 2, axis=0),
-                                       polish=False))
+        steps.append(lambda: ik_all(model, np.repeat(np.eye(4)[None], 2, axis=0),
+                                    polish=False))
     _calls(steps)
+
+
+def _two_poses(model: RobotModel) -> FloatArray:
+    """Two joint vectors at the middle of the joint ranges (a batch, as the study's)."""
+    return np.repeat(0.5 * (model.q_min + model.q_max)[None], 2, axis=0)
 
 
 def _kernels_of(model: RobotModel) -> Iterable[Any]:
     """The dispatchers the two groups compile."""
     batch = ((_kernels.rx6_mdh,) if kernel_chain(model, model.q_min, None).rx6
              else (_kernels.fk_mdh, _kernels.fk_positions_mdh))
-    yield from (*batch,
-                _kernels.gravity_torques_mdh, _kernels.identification_chain,
-                row_variants._positions)
+    yield from (*batch, _kernels.gravity_torques_mdh, _kernels.identification_chain)
     kind = ik_solver_kind(model)
     if kind is not None:
         yield _ik_kernels.ik_spherical if kind == "spherical-wrist" else _ik_kernels.ik_ur
