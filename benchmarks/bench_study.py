@@ -152,11 +152,11 @@ def shell_seconds(cmd: list[str], env: dict[str, str]) -> float:
     return time.perf_counter() - t0
 
 
-def shell_timings(rounds: int, tmp: Path, baseline: Path | None
+def shell_timings(rounds: int, cold_runs: int, tmp: Path, baseline: Path | None
                   ) -> dict[str, dict[str, list[float]]]:
     """Start-up and the warm study from the shell, interleaved (this checkout and, when
-    given, the ``baseline`` checkout's ``src`` first on ``PYTHONPATH``); one cold study
-    each. Result: version → route → seconds."""
+    given, the ``baseline`` checkout's ``src`` first on ``PYTHONPATH``); then
+    ``cold_runs`` cold studies each, interleaved too. Result: version → route → seconds."""
     versions = {"this": ([console_script()], shell_env())}
     if baseline is not None:
         versions["baseline"] = (baseline_script(baseline),
@@ -179,12 +179,13 @@ def shell_timings(rounds: int, tmp: Path, baseline: Path | None
             for version, (_, env) in versions.items():
                 out[version][route].append(shell_seconds(command(version, route),
                                                          {**env, **one_core.get(route, {})}))
-    for version, (script, env) in versions.items():
-        cache = tmp / f"empty-numba-cache-{version}"
-        out[version]["cold"].append(shell_seconds(
-            [*script, "study", "--out", str(tmp / "cold")],
-            {**env, "NUMBA_CACHE_DIR": str(cache)}))
-        shutil.rmtree(cache, ignore_errors=True)
+    for _ in range(cold_runs):
+        for version, (script, env) in versions.items():
+            cache = tmp / f"empty-numba-cache-{version}"
+            out[version]["cold"].append(shell_seconds(
+                [*script, "study", "--out", str(tmp / "cold")],
+                {**env, "NUMBA_CACHE_DIR": str(cache)}))
+            shutil.rmtree(cache, ignore_errors=True)
     return out
 
 
@@ -204,6 +205,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1_000_000)
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--cold-runs", type=int, default=2,
+                        help="cold studies per version (each compiles every kernel)")
     parser.add_argument("--kernels", action="store_true",
                         help="also list the kernels a cold study compiles")
     parser.add_argument("--baseline", type=Path, default=None,
@@ -213,7 +216,7 @@ def main() -> None:
     args = parser.parse_args()
     load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as folder:
-        shells = shell_timings(args.rounds, Path(folder), args.baseline)
+        shells = shell_timings(args.rounds, args.cold_runs, Path(folder), args.baseline)
         kernels = cold_kernels(Path(folder)) if args.kernels else None
     study = run_task("study", 0)
     wmap = run_task("map", args.configs) if args.configs else None
@@ -248,7 +251,8 @@ def main() -> None:
         "process, unset from the shell, except where a row says otherwise: unset, the study "
         "command draws its figures in one helper process on a machine with two cores or more)",
         f"- **command**: `python benchmarks/bench_study.py --configs {args.configs} "
-        f"--rounds {args.rounds}{' --kernels' if args.kernels else ''}"
+        f"--rounds {args.rounds} --cold-runs {args.cold_runs}"
+        f"{' --kernels' if args.kernels else ''}"
         f"{f' --baseline {args.baseline}' if args.baseline else ''}` (with the Python "
         "of the environment robometry is installed in)",
         "- **method**: from the shell, each run a fresh process of the console script "
@@ -268,7 +272,8 @@ def main() -> None:
             f"{n} runs", sh["warm"], 3.5),
         row(f"`robometry study` warm from the shell, `ROBOMETRY_THREADS=1` (one process), "
             f"{n} runs", sh["warm-1"], None),
-        row("`robometry study` cold (empty NUMBA_CACHE_DIR), 1 run", sh["cold"], 8.0),
+        *([row(f"`robometry study` cold (empty NUMBA_CACHE_DIR), {args.cold_runs} runs",
+               sh["cold"], 8.0)] if args.cold_runs > 0 else []),
         f"| default study (`robometry study`: sensitivity, Monte Carlo 1000 robots, 2000-config "
         f"maps, design, validation, HTML report), in process | {study['seconds']:.2f} | — | < 15 | "
         f"{study['peak_mb']:.0f} | — | {'yes' if study['seconds'] < 15 else 'NO'} |",
@@ -289,7 +294,7 @@ def main() -> None:
                   "console-script entry point called as pip's script would) [s]:", "",
                   "| route | baseline min | baseline median | this min | this median | "
                   "speed-up (medians) |", "|---|---|---|---|---|---|",
-                  *(compared(r) for r in sh)]
+                  *(compared(r) for r in sh if sh[r])]
     if kernels is not None:
         lines += ["", "Kernels a cold default study compiles, all in one process (`run_study`; "
                   "one row per compilation, most CPU first; "
