@@ -255,6 +255,8 @@ def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
             okT = np.ascontiguousarray(ok[c:c + _DUPLICATE_ROWS].T)
             d1 = np.abs(t1[_PAIR_A] - t1[_PAIR_B])  # (28, rows)
             close = ((d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)).any(axis=0)
+            if not close.any():  # no candidate target (the usual after a polish)
+                continue
             pairs, rows = np.nonzero(close & okT[_PAIR_A] & okT[_PAIR_B])
             a, b = 8 * (c + rows) + _PAIR_A[pairs], 8 * (c + rows) + _PAIR_B[pairs]
             same = np.abs(wrap(flat[a] - flat[b])).max(axis=-1) < _SAME
@@ -292,12 +294,13 @@ def complete(
     # with a factor 10)
     limit = np.flatnonzero(((code >= _k.CODE_LIMIT) & (code < _n.CODE_NOT_CONVERGED)
                             & (start_code == _k.CODE_OK)).ravel())
-    t5 = starts.reshape(-1, 6)[limit, 4] + theta5
-    r5 = np.abs(t5 - np.pi * np.rint(t5 / np.pi))  # |sin t5| = sin r5 (cheaper than sin)
-    near = r5 < math.asin(_WRIST_SINGULAR)
-    limit, sin5 = limit[near], np.sin(r5[near])
-    excess = _beyond_limits(starts.reshape(-1, 6)[limit], lo, hi)
-    failed.ravel()[limit[sin5 * excess <= 10.0 * deviation]] = True
+    if limit.size:  # (a few array operations saved on every small batch without one)
+        t5 = starts.reshape(-1, 6)[limit, 4] + theta5
+        r5 = np.abs(t5 - np.pi * np.rint(t5 / np.pi))  # |sin t5| = sin r5 (cheaper than sin)
+        near = r5 < math.asin(_WRIST_SINGULAR)
+        limit, sin5 = limit[near], np.sin(r5[near])
+        excess = _beyond_limits(starts.reshape(-1, 6)[limit], lo, hi)
+        failed.ravel()[limit[sin5 * excess <= 10.0 * deviation]] = True
     dup = _duplicates(q, ok)
     rows_f, br_f = np.nonzero(failed)
     rows_d, br_d = np.nonzero(dup)

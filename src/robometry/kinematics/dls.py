@@ -64,9 +64,8 @@ def as_pose_batch(T: ArrayLike) -> tuple[FloatArray, tuple[int, ...]]:
     Tb = np.ascontiguousarray(Ta.reshape(-1, 4, 4))
     if not Tb.flags.writeable:  # a read-only array would make numba compile another variant
         Tb = Tb.copy()
-    finite = np.isfinite(Tb.reshape(-1, 16)).all(axis=1)
-    if not finite.all():
-        i = int(np.flatnonzero(~finite)[0])
+    if not np.isfinite(Tb).all():
+        i = int(np.flatnonzero(~np.isfinite(Tb.reshape(-1, 16)).all(axis=1))[0])
         raise KinematicsError(f"IK target {target_name(i, lead)} contains NaN or infinite "
                               "values")
     return Tb, lead

@@ -354,10 +354,12 @@ def _solve_all(
         # near a singularity, or a target of no branch at all: the full iteration budget
         # for unclipped starts, and for the clipped ones of targets still unsolved
         start_flat = start_code.ravel()
-        unsolved = ~(code == _k.CODE_OK).any(axis=1)
-        clipped = (start_flat >= _k.CODE_CLIPPED) & np.repeat(unsolved, 8)
-        slow = np.flatnonzero(np.tile(wanted, N) & (clipped | (
-            (start_flat == _k.CODE_OK) & (code.ravel() == CODE_NOT_CONVERGED))))
+        slow = np.empty(0, dtype=np.intp)
+        if (code == CODE_NOT_CONVERGED).any() or (start_flat >= _k.CODE_CLIPPED).any():
+            unsolved = ~(code == _k.CODE_OK).any(axis=1)
+            clipped = (start_flat >= _k.CODE_CLIPPED) & np.repeat(unsolved, 8)
+            slow = np.flatnonzero(np.tile(wanted, N) & (clipped | (
+                (start_flat == _k.CODE_OK) & (code.ravel() == CODE_NOT_CONVERGED))))
         if slow.size:
             _polish_slowly(model, Tb, ref, q, code, resid, slow, starts.reshape(-1, 6)[slow],
                            start_flat[slow], not coupled, nan_bad and not coupled)
