@@ -66,7 +66,7 @@ FOLD_MASKS = (6, 2, 1)
 """Partner of branch b across the shoulder, elbow and wrist fold: b ^ mask (the
 shoulder's partner has the other elbow sign too: t3's sign follows the shoulder's)."""
 
-_SAME = 1e-8  # [rad] two solutions closer than this (every joint, mod 2π) are one
+SAME = 1e-8  # [rad] two solutions closer than this (every joint, mod 2π) are one
 _FOLD_H = 0.02  # [rad] half-spacing of the quadratic fit of the fold equation
 _FOLD_ITER = 50  # damped least squares iterations from a fold or valley start
 _SPREAD_ITER = 30  # from a spread start (those that converge take up to ~25)
@@ -185,7 +185,7 @@ def spread_starts(model: RobotModel, q0: FloatArray) -> FloatArray:
     return np.asarray(out.reshape(q0.shape[0], -1, 6))
 
 
-_WRIST_SINGULAR = 0.02  # |sin t5| of a start below which the wrist's valley is walked
+WRIST_SINGULAR = 0.02  # |sin t5| of a start below which the wrist's valley is walked
 _VALLEY_STEP = 0.1  # [rad] step of the walk along the near-singular self-motion
 _VALLEY_STEPS = 32  # steps each way: ±3.2 rad, the whole self-motion of a wrist joint
 
@@ -243,7 +243,7 @@ _DUPLICATE_ROWS = 1024  # targets compared at a time
 
 def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """(N, 8): solved branches whose solution an earlier branch of the target holds
-    (every joint within :data:`_SAME`, mod 2π); the first joint finds the candidate
+    (every joint within :data:`SAME`, mod 2π); the first joint finds the candidate
     targets. All 28 pairs at once, and only those of two solved branches: a few array
     operations whatever the batch (a single target's search costs microseconds, not a
     loop over the pairs)."""
@@ -254,12 +254,12 @@ def _duplicates(q: FloatArray, ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
             t1 = np.ascontiguousarray(q[c:c + _DUPLICATE_ROWS, :, 0].T)  # (8, rows)
             okT = np.ascontiguousarray(ok[c:c + _DUPLICATE_ROWS].T)
             d1 = np.abs(t1[_PAIR_A] - t1[_PAIR_B])  # (28, rows)
-            close = ((d1 < _SAME) | (np.abs(d1 - 2.0 * np.pi) < _SAME)).any(axis=0)
+            close = ((d1 < SAME) | (np.abs(d1 - 2.0 * np.pi) < SAME)).any(axis=0)
             if not close.any():  # no candidate target (the usual after a polish)
                 continue
             pairs, rows = np.nonzero(close & okT[_PAIR_A] & okT[_PAIR_B])
             a, b = 8 * (c + rows) + _PAIR_A[pairs], 8 * (c + rows) + _PAIR_B[pairs]
-            same = np.abs(wrap(flat[a] - flat[b])).max(axis=-1) < _SAME
+            same = np.abs(wrap(flat[a] - flat[b])).max(axis=-1) < SAME
             dup.reshape(-1)[b[same]] = True
     return dup
 
@@ -276,7 +276,7 @@ def complete(
     branches that converged to another branch's solution. First the fold roots
     (:func:`fold_starts`) from their starts, from the shared solutions and from solved
     fold partners, and the wrist valley (:func:`valley_starts`, a start with
-    |sin(q5 + ``theta5``)| below :data:`_WRIST_SINGULAR`); then, for unclipped
+    |sin(q5 + ``theta5``)| below :data:`WRIST_SINGULAR`); then, for unclipped
     starts (or targets with no branch at all) still unsolved, starts spread along the
     near-null directions (:func:`spread_starts`). Each is finished by damped least
     squares; every distinct new solution goes to its branch (:func:`branch_of`) where
@@ -297,7 +297,7 @@ def complete(
     if limit.size:  # (a few array operations saved on every small batch without one)
         t5 = starts.reshape(-1, 6)[limit, 4] + theta5
         r5 = np.abs(t5 - np.pi * np.rint(t5 / np.pi))  # |sin t5| = sin r5 (cheaper than sin)
-        near = r5 < math.asin(_WRIST_SINGULAR)
+        near = r5 < math.asin(WRIST_SINGULAR)
         limit, sin5 = limit[near], np.sin(r5[near])
         excess = _beyond_limits(starts.reshape(-1, 6)[limit], lo, hi)
         failed.ravel()[limit[sin5 * excess <= 10.0 * deviation]] = True
@@ -344,7 +344,7 @@ def complete(
     # (not for starts refused by the limits: rounds 1 and 2 cover those)
     rows_w, br_w = np.nonzero(failed & ~ok & ((code < _k.CODE_LIMIT)
                                               | (code >= _n.CODE_NOT_CONVERGED)))
-    wrist = np.abs(np.sin(starts[rows_w, br_w, 4] + theta5)) < _WRIST_SINGULAR
+    wrist = np.abs(np.sin(starts[rows_w, br_w, 4] + theta5)) < WRIST_SINGULAR
     if wrist.any():
         rows_w, br_w = rows_w[wrist], br_w[wrist]
         sv = valley_starts(model, Tb[rows_w], starts[rows_w, br_w])
@@ -373,7 +373,7 @@ def _place(
     keep = conv & (codes == _k.CODE_OK)
     held = ok & ~dup
     held[dup.any(axis=1)] = False  # a pair's targets: every solution is re-placed
-    same = (np.abs(wrap(q[rows] - qf[:, None, :])).max(axis=-1) < _SAME) & held[rows]
+    same = (np.abs(wrap(q[rows] - qf[:, None, :])).max(axis=-1) < SAME) & held[rows]
     keep &= ~same.any(axis=1)
     pool_rows = np.concatenate([rows[keep], rows_d])
     if pool_rows.size == 0:
@@ -409,7 +409,7 @@ def _assign(
         order = sorted(mine, key=lambda i: (i < n_new, i))  # the shared solutions first
         for i in order:
             b = int(across[i])
-            if any(np.abs(wrap(h - qp[i])).max() < _SAME for h in held):
+            if any(np.abs(wrap(h - qp[i])).max() < SAME for h in held):
                 continue
             if slots_free[b] and b not in placed:
                 placed[b] = (qp[i], float(res[i]))
@@ -417,7 +417,7 @@ def _assign(
         for bp in pair:
             b = int(bp)
             if b not in placed and not dup[k, b] and not any(
-                    np.abs(wrap(h - q[k, b])).max() < _SAME for h in held):
+                    np.abs(wrap(h - q[k, b])).max() < SAME for h in held):
                 placed[b] = (q[k, b].copy(), float(resid[k, b]))  # back where it was
                 held.append(q[k, b])
         for bp in pair:
@@ -435,5 +435,5 @@ def _partner_of_dup(qk: FloatArray, okk: NDArray[np.bool_], dupk: NDArray[np.boo
     """The branches (8,) whose solution a duplicate branch of the same target shares."""
     out = np.zeros(8, dtype=bool)
     for b in np.flatnonzero(dupk):
-        out |= okk & (np.abs(wrap(qk - qk[b])).max(axis=-1) < _SAME)
+        out |= okk & (np.abs(wrap(qk - qk[b])).max(axis=-1) < SAME)
     return out

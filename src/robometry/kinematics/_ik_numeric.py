@@ -466,3 +466,67 @@ def polish(Tt, q, code, want, ref, off, M, pA, slide, base, tool, lo, hi,  # typ
             if c != CODE_OK and nan_bad:
                 for j in range(n):
                     o[j] = np.nan
+
+
+PICK_NONE, PICK_FIRST, PICK_NEAREST = 0, 1, 2
+"""What :func:`settled_pick` chooses: nothing, the first solved branch, or the solved
+branch nearest to the reference."""
+UNSETTLED = -1
+""":func:`settled_pick`: a later pass of the batch pipeline may change a branch."""
+NONE_SOLVED = -2
+""":func:`settled_pick`: settled, and no allowed branch solved."""
+
+
+@njit(cache=True, nogil=True)
+def settled_pick(q, code, starts, start_code, polished, allowed, ref, choose, theta5,  # type: ignore[no-untyped-def]
+                 r5_near, same):
+    """One target's 8 branches after the closed form and the fused polish (q (8, 6),
+    code (8,), the polish's starts (8, 6) and their codes): whether the batch
+    pipeline's later passes (``ik._solve_all``: the slow polish, the fold partners,
+    the missed-branch search) would leave them as they are, and the branch ``ik``
+    returns. Checked on the safe side, so that only a target they would leave alone
+    is settled here: no clipped start, no branch that did not converge, no branch
+    refused at the limits from an unclipped start near the singular wrist
+    (|sin(start q5 + θ5)| below sin ``r5_near``), no two solved branches within
+    ``same`` [rad] on every joint (mod 2π). Returns :data:`UNSETTLED`,
+    :data:`NONE_SOLVED`, 8 for ``choose`` = :data:`PICK_NONE`, else the branch: the
+    first solved and ``allowed`` one, or the one nearest to ``ref`` (6,) by the squared
+    joint distance, summed in order as NumPy sums a row (no fused multiply-add, no
+    reassociation: not fastmath), the first of equals."""
+    two_pi = 2.0 * np.pi
+    if polished:
+        for b in range(8):
+            if start_code[b] >= CODE_CLIPPED or code[b] == CODE_NOT_CONVERGED:
+                return UNSETTLED
+            if start_code[b] == CODE_OK and code[b] >= CODE_LIMIT:
+                t5 = starts[b, 4] + theta5
+                if abs(t5 - np.pi * np.rint(t5 / np.pi)) < r5_near:
+                    return UNSETTLED
+        for a in range(8):
+            if code[a] != CODE_OK:
+                continue
+            for b in range(a + 1, 8):
+                if code[b] != CODE_OK:
+                    continue
+                far = 0.0
+                for j in range(6):
+                    d = q[a, j] - q[b, j]
+                    far = max(far, abs(d - two_pi * np.floor(d / two_pi + 0.5)))
+                if far < same:
+                    return UNSETTLED
+    if choose == PICK_NONE:
+        return 8
+    best, best_d = NONE_SOLVED, np.inf
+    for b in range(8):
+        if code[b] != CODE_OK or not allowed[b]:
+            continue
+        if choose == PICK_FIRST:
+            return b
+        d = q[b, 0] - ref[0]
+        dist = d * d
+        for j in range(1, 6):
+            d = q[b, j] - ref[j]
+            dist += d * d
+        if dist < best_d:
+            best, best_d = b, dist
+    return best

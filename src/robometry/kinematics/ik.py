@@ -65,6 +65,7 @@ Branches (index ``4·shoulder + 2·elbow + wrist``, names in :data:`BRANCHES`):
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -309,22 +310,26 @@ def _projection_branches(plan: _Plan, Tp: FloatArray) -> FloatArray:
                         _POLISH_SLACK)[0]
 
 
-def _solve_all(
-    model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool, nan_bad: bool = False,
-    want: NDArray[np.bool_] | None = None, threads: int | None = None,
-) -> tuple[FloatArray, NDArray[np.uint8], FloatArray]:
-    """q (N, 8, 6) [rad] (NaN where out of reach; folded out-of-limit values kept
-    unless ``nan_bad``), status codes (N, 8) and polishing residuals (N, 8) [m].
-    Only the ``want``ed branches (8,) are polished (default all). The closed form and
-    the fused polish run over slices of the batch on ``threads`` threads (default
-    ``ROBOMETRY_THREADS``, else 1); the rare second pass on the calling thread."""
-    plan = _plan(model)
-    if plan.kind is None:
-        raise KinematicsError(
-            f"{model.name}: no closed-form IK (neither a spherical wrist nor a UR-type arm "
-            "of 6 revolute joints within 0.02 m / rad); use ik_numeric with a start "
-            "configuration, or ik with a seed"
-        )
+@dataclass(frozen=True, eq=False)
+class _FirstPass:
+    """The closed form (and, on a model off its pattern, the fused polish) of a batch:
+    q (N, 8, 6), codes (N, 8) and residuals (N, 8) as :func:`_solve_all` describes
+    them, with the polish's starts and their codes (the same arrays when there is no
+    polish)."""
+
+    q: FloatArray
+    code: NDArray[np.uint8]
+    resid: FloatArray
+    starts: FloatArray
+    start_code: NDArray[np.uint8]
+    polished: bool
+
+
+def _first_pass(model: RobotModel, plan: _Plan, Tb: FloatArray, ref: FloatArray, polish: bool,
+                nan_bad: bool, wanted: NDArray[np.bool_], threads: int | None) -> _FirstPass:
+    """The closed form and the fused polish over slices of the batch on ``threads``
+    threads (default ``ROBOMETRY_THREADS``, else 1): the part of :func:`_solve_all`
+    that every target needs."""
     coupled = model.is_coupled  # limits bound controller values: folded afterwards
     need_polish = polish and plan.deviation > 1e-13
     exact = not need_polish and not coupled
@@ -333,7 +338,6 @@ def _solve_all(
     q = np.empty((N, 8, 6))
     code = np.empty((N, 8), dtype=np.uint8)
     resid = np.zeros((N, 8))
-    wanted = np.ones(8, dtype=np.bool_) if want is None else want
     starts = np.empty_like(q) if need_polish else q
     start_code = np.empty_like(code) if need_polish else code
     c = chain(model)
@@ -350,6 +354,37 @@ def _solve_all(
                   nan_bad and not coupled, plan.reach, _POLISH_TOL, _POLISH_ITER, resid[a:b])
 
     _threads.run_slices(work, N, _threads.thread_count(threads), _MIN_PARALLEL)
+    return _FirstPass(q, code, resid, starts, start_code, need_polish)
+
+
+def _closed_form_plan(model: RobotModel) -> _Plan:
+    """The model's plan; a :class:`KinematicsError` for an arm without a closed form."""
+    plan = _plan(model)
+    if plan.kind is None:
+        raise KinematicsError(
+            f"{model.name}: no closed-form IK (neither a spherical wrist nor a UR-type arm "
+            "of 6 revolute joints within 0.02 m / rad); use ik_numeric with a start "
+            "configuration, or ik with a seed"
+        )
+    return plan
+
+
+def _solve_all(
+    model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool, nan_bad: bool = False,
+    want: NDArray[np.bool_] | None = None, threads: int | None = None,
+) -> tuple[FloatArray, NDArray[np.uint8], FloatArray]:
+    """q (N, 8, 6) [rad] (NaN where out of reach; folded out-of-limit values kept
+    unless ``nan_bad``), status codes (N, 8) and polishing residuals (N, 8) [m].
+    Only the ``want``ed branches (8,) are polished (default all). The closed form and
+    the fused polish run over slices of the batch on ``threads`` threads (default
+    ``ROBOMETRY_THREADS``, else 1); the rare second pass on the calling thread."""
+    plan = _closed_form_plan(model)
+    coupled = model.is_coupled
+    N = Tb.shape[0]
+    wanted = np.ones(8, dtype=np.bool_) if want is None else want
+    first = _first_pass(model, plan, Tb, ref, polish, nan_bad, wanted, threads)
+    q, code, resid = first.q, first.code, first.resid
+    starts, start_code, need_polish = first.starts, first.start_code, first.polished
     if need_polish:
         # near a singularity, or a target of no branch at all: the full iteration budget
         # for unclipped starts, and for the clipped ones of targets still unsolved
@@ -466,6 +501,34 @@ def _polish_slowly(
     resid[pose_i, branch_i] = res[:, 0]
 
 
+_ALL_BRANCHES = np.ones(8, dtype=np.bool_)
+_SAME_SETTLED = 2.0 * _b.SAME  # [rad] the safe side of the missed-branch search's test
+_R5_SETTLED = 1.01 * math.asin(_b.WRIST_SINGULAR)  # and of its singular-wrist test
+
+
+def _one_target(model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool,
+                nan_bad: bool, allowed: NDArray[np.bool_], choose: int,
+                ) -> tuple[int, _FirstPass] | None:
+    """A single target (Tb (1, 4, 4), ``ref`` (1, 6)) of a closed-form arm whose
+    controller joints are the model's, settled in one pass where it can be: the first
+    pass, then :func:`_n.settled_pick` (``choose`` as there). The later passes of
+    :func:`_solve_all` cost about a hundred small array operations and change nothing
+    for nearly every target; where they might, None (the caller takes the whole
+    pipeline), as for a batch, an arm without a closed form or a coupled one. The
+    result is the whole pipeline's, to the bit (tests compare)."""
+    if Tb.shape[0] != 1 or model.is_coupled:
+        return None
+    plan = _plan(model)
+    if plan.kind is None:
+        return None
+    first = _first_pass(model, plan, Tb, ref, polish, nan_bad, allowed, None)
+    theta5 = float(plan.args[-1][4]) if first.polished else 0.0
+    pick = _n.settled_pick(first.q[0], first.code[0], first.starts[0], first.start_code[0],
+                           first.polished, allowed, ref[0], choose, theta5, _R5_SETTLED,
+                           _SAME_SETTLED)
+    return None if pick == _n.UNSETTLED else (int(pick), first)
+
+
 def ik_all(
     model: RobotModel, T: ArrayLike, *, polish: bool = True, threads: int | None = None
 ) -> IKSolutions:
@@ -488,8 +551,12 @@ def ik_all(
     results do not depend on it.
     """
     Tb, lead = as_pose_batch(T)
-    q, code, _ = _solve_all(model, Tb, np.zeros((1, 6)), polish, nan_bad=True,
-                            threads=threads)
+    one = _one_target(model, Tb, np.zeros((1, 6)), polish, True, _ALL_BRANCHES, _n.PICK_NONE)
+    if one is not None:
+        q, code = one[1].q, one[1].code
+    else:
+        q, code, _ = _solve_all(model, Tb, np.zeros((1, 6)), polish, nan_bad=True,
+                                threads=threads)
     valid = code == _k.CODE_OK
     return IKSolutions(q.reshape(*lead, 8, 6), valid.reshape(*lead, 8), BRANCHES,
                        code.reshape(*lead, 8))
@@ -549,6 +616,10 @@ def ik(
             raise _unreachable_numeric(model, Tb, lead, qn, codes, res)
         return qn.reshape(*lead, model.n_joints)
     refc = np.zeros((1, 6)) if ref is None else ref
+    one = _one_target(model, Tb, refc, True, False, allowed,
+                      _n.PICK_FIRST if ref is None else _n.PICK_NEAREST)
+    if one is not None and one[0] >= 0:
+        return np.array(one[1].q[0, one[0]]).reshape(*lead, 6)
     q, code, resid = _solve_all(model, Tb, refc, True, want=allowed, threads=threads)
     valid = (code == _k.CODE_OK) & allowed
     if ref is None:
