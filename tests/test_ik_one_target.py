@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import robometry
+from robometry.errors import InputError
 from robometry.kinematics import _ik_kernels as _k
 from robometry.kinematics import _ik_numeric as _n
 from robometry.kinematics import fk
@@ -126,3 +127,11 @@ def test_unsettled_targets_go_to_the_whole_pipeline() -> None:
     near = far.copy()
     near[4, 4] = np.pi + 0.01  # |sin q5| < 0.02, refused at a limit
     assert _n.settled_pick(near, none, near, code, True, allowed, *args) == _n.UNSETTLED
+
+
+def test_one_target_checks_the_thread_count() -> None:
+    model = robometry.load_robot("abb-irb1410")
+    T = model.fk(np.zeros(6))
+    for call in (ik, ik_all):
+        with pytest.raises(InputError, match="threads must be a positive integer"):
+            call(model, T, threads=0)

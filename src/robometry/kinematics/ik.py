@@ -507,7 +507,7 @@ _R5_SETTLED = 1.01 * math.asin(_b.WRIST_SINGULAR)  # and of its singular-wrist t
 
 
 def _one_target(model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool,
-                nan_bad: bool, allowed: NDArray[np.bool_], choose: int,
+                nan_bad: bool, allowed: NDArray[np.bool_], choose: int, threads: int | None,
                 ) -> tuple[int, _FirstPass] | None:
     """A single target (Tb (1, 4, 4), ``ref`` (1, 6)) of a closed-form arm whose
     controller joints are the model's, settled in one pass where it can be: the first
@@ -521,7 +521,7 @@ def _one_target(model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool
     plan = _plan(model)
     if plan.kind is None:
         return None
-    first = _first_pass(model, plan, Tb, ref, polish, nan_bad, allowed, None)
+    first = _first_pass(model, plan, Tb, ref, polish, nan_bad, allowed, threads)
     theta5 = float(plan.args[-1][4]) if first.polished else 0.0
     pick = _n.settled_pick(first.q[0], first.code[0], first.starts[0], first.start_code[0],
                            first.polished, allowed, ref[0], choose, theta5, _R5_SETTLED,
@@ -551,7 +551,8 @@ def ik_all(
     results do not depend on it.
     """
     Tb, lead = as_pose_batch(T)
-    one = _one_target(model, Tb, np.zeros((1, 6)), polish, True, _ALL_BRANCHES, _n.PICK_NONE)
+    one = _one_target(model, Tb, np.zeros((1, 6)), polish, True, _ALL_BRANCHES, _n.PICK_NONE,
+                      threads)
     if one is not None:
         q, code = one[1].q, one[1].code
     else:
@@ -617,7 +618,7 @@ def ik(
         return qn.reshape(*lead, model.n_joints)
     refc = np.zeros((1, 6)) if ref is None else ref
     one = _one_target(model, Tb, refc, True, False, allowed,
-                      _n.PICK_FIRST if ref is None else _n.PICK_NEAREST)
+                      _n.PICK_FIRST if ref is None else _n.PICK_NEAREST, threads)
     if one is not None and one[0] >= 0:
         return np.array(one[1].q[0, one[0]]).reshape(*lead, 6)
     q, code, resid = _solve_all(model, Tb, refc, True, want=allowed, threads=threads)
