@@ -540,6 +540,14 @@ def _jacobian_of(o, st, rec, i):  # type: ignore[no-untyped-def]
                ex - rec[j, 3, i], ey - rec[j, 4, i], ez - rec[j, 5, i])
 
 
+@njit(inline="always")
+def _stream_out(flat, b, src, count):  # type: ignore[no-untyped-def]
+    """flat[b : b + count] = src[:count] by streaming stores, in order. (mypy reads the
+    intrinsic's typing signature.)"""
+    for t in range(count):
+        _stream_write(flat, b + t, src[t])  # type: ignore[call-arg]
+
+
 @njit(inline="always", fastmath={"contract"})
 def _stream_block(flat, k0, m, st, rec, jac, one, one_flat):  # type: ignore[no-untyped-def]
     """The results of poses k0 … k0 + m − 1 of a block, in order, by streaming stores:
@@ -551,9 +559,7 @@ def _stream_block(flat, k0, m, st, rec, jac, one, one_flat):  # type: ignore[no-
     for i in range(m):
         if jac:
             _jacobian_of(one, st, rec, i)
-            b = (k0 + i) * 36
-            for t in range(36):
-                _stream_write(flat, b + t, one_flat[t])  # type: ignore[call-arg]
+            _stream_out(flat, (k0 + i) * 36, one_flat, 36)
             continue
         b = (k0 + i) * 16
         for r in range(3):
@@ -880,8 +886,6 @@ def identification_chain(q, rows, ends, groups, fixed, out, stream):  # type: ig
                     else:
                         _turn(J, k, col, zx, zy, zz, ex - ox, ey - oy, ez - oz)
             if stream:
-                b = (k0 + i) * size
-                for t in range(size):  # (mypy reads the intrinsic's typing signature)
-                    _stream_write(flat, b + t, one_flat[t])  # type: ignore[call-arg]
+                _stream_out(flat, (k0 + i) * size, one_flat, size)
     if stream:
         _stream_fence()  # type: ignore[call-arg]

@@ -514,13 +514,12 @@ def _one_target(model: RobotModel, Tb: FloatArray, ref: FloatArray, polish: bool
     pass, then :func:`_n.settled_pick` (``choose`` as there). The later passes of
     :func:`_solve_all` cost about a hundred small array operations and change nothing
     for nearly every target; where they might, None (the caller takes the whole
-    pipeline), as for a batch, an arm without a closed form or a coupled one. The
-    result is the whole pipeline's, to the bit (tests compare)."""
+    pipeline), as for a batch or a coupled arm; an arm without a closed form raises as
+    :func:`_solve_all` does. The result is the whole pipeline's, to the bit (tests
+    compare)."""
     if Tb.shape[0] != 1 or model.is_coupled:
         return None
-    plan = _plan(model)
-    if plan.kind is None:
-        return None
+    plan = _closed_form_plan(model)
     first = _first_pass(model, plan, Tb, ref, polish, nan_bad, allowed, threads)
     theta5 = float(plan.args[-1][4]) if first.polished else 0.0
     pick = _n.settled_pick(first.q[0], first.code[0], first.starts[0], first.start_code[0],

@@ -207,16 +207,16 @@ def variant_positions(model: RobotModel, q: ArrayLike,
     v = vectors if isinstance(vectors, VariantChain) else variant_chain(model, vectors)
     qb, lead = as_joint_batch(model, q)
     R = len(v.vectors)
-    fused = v.single if R * len(qb) >= FUSED_MIN else v.single[:0]
-    rest = np.setdiff1d(np.arange(R), fused)  # through the batched FK
+    fused = len(v.single) > 0 and R * len(qb) >= FUSED_MIN
+    rest = v.multi if fused else np.arange(R)  # through the batched FK
     out = np.empty((R, len(qb), 3))
-    if len(fused):
+    if fused:
         # every variant one-row (the usual case): the kernel writes the result itself
-        part = out if len(fused) == R else np.empty((len(fused), len(qb), 3))
+        part = out if len(v.single) == R else np.empty((len(v.single), len(qb), 3))
         nominal = _cached(model)
         _positions(qb, nominal.rows[0], nominal.tool[0], v.which, v.rows, v.ends, part)
         if part is not out:
-            out[fused] = part
+            out[v.single] = part
     if len(rest):
         out[rest] = fk(model, np.broadcast_to(qb, (len(rest), *qb.shape)),
                        kinematic_vectors=v.vectors[rest], positions=True)
